@@ -1,0 +1,22 @@
+# Stages call the same stage functions as flows/pipeline.py; no logic lives here.
+# Each stage lists the exact params block it reads and its own modules as deps.
+stages:
+  ingest:
+    cmd: lla ingest
+    deps:
+      - lla_tasks/stages/ingest.py
+      - lla_tasks/stages/runner.py
+      - lla_tasks/io/sources.py
+      - lla_tasks/io/clip_store.py
+      - lla_tasks/io/atomic.py
+      - lla_tasks/io/bvh.py
+      - lla_tasks/io/bvh_skeletons.py
+      - lla_tasks/io/mocap_bvh.py
+      - lla_tasks/io/deepmimic.py
+      - lla_tasks/io/amass.py
+      - lla_tasks/io/humanml3d_texts.py
+      - lla_tasks/motion
+    params:
+      - ingest
+    outs:
+      - data/ingest

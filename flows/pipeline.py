@@ -1,0 +1,144 @@
+"""The humanoid-lla pipeline as a Prefect 3 flow: the same stage functions as ``dvc repro``.
+
+Per-clip work is a task map; each per-clip task is cached on its inputs and source
+(``INPUTS + TASK_SOURCE``, results persisted), so a second run reuses every clip it has
+already computed. Retries apply to I/O only (``OSError``); a bad clip is quarantined, never
+retried. Usage::
+
+    python flows/pipeline.py                      # every stage, local thread runner
+    python flows/pipeline.py --stages ingest --set ingest.synthetic.num_clips=8
+    python flows/pipeline.py --runner process     # per-clip tasks in worker processes
+
+With no ``PREFECT_API_URL`` set, Prefect starts a temporary local server for the run; start
+``prefect server start`` and set ``PREFECT_API_URL=http://127.0.0.1:4200/api`` to watch runs
+in the dashboard.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+from prefect import flow, task, unmapped
+from prefect.cache_policies import INPUTS, TASK_SOURCE
+
+if __package__ in (None, ""):  # `python flows/pipeline.py` from the repository root
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from lla_tasks.config import from_mapping, load_params  # noqa: E402
+from lla_tasks.errors import BadClipError  # noqa: E402
+from lla_tasks.io.atomic import remove_stale_temporaries  # noqa: E402
+from lla_tasks.io.sources import SourceItem  # noqa: E402
+from lla_tasks.stages import ingest as ingest_stage  # noqa: E402
+from lla_tasks.stages.runner import ClipOutcome, quarantine_row  # noqa: E402
+
+RUNNERS = ("local", "process")
+ALL_STAGES = ("ingest",)
+
+
+def retry_on_io(task_: Any, task_run: Any, state: Any) -> bool:
+    """Retry condition: only I/O errors (``OSError``) are worth another try."""
+    try:
+        state.result()
+    except OSError:
+        return True
+    except Exception:  # noqa: BLE001
+        return False
+    return False
+
+
+@task(cache_policy=INPUTS + TASK_SOURCE, persist_result=True, retries=2,
+      retry_delay_seconds=1, retry_condition_fn=retry_on_io, task_run_name="ingest-{item.clip_id}")
+def ingest_clip(item: SourceItem, cfg: ingest_stage.IngestConfig) -> Any:
+    """Load + featurise one clip (cached); a bad clip returns its quarantine row."""
+    try:
+        return ingest_stage.process_item(item, cfg)
+    except BadClipError as exc:
+        return quarantine_row(item.clip_id, exc.path, exc.reason, exc.detail or str(exc))
+    except OSError:
+        raise
+    except Exception as exc:  # noqa: BLE001 - one clip never kills the stage
+        return quarantine_row(item.clip_id, item.path, "unexpected_error",
+                              f"{type(exc).__name__}: {exc}")
+
+
+@task(retries=2, retry_delay_seconds=1, retry_condition_fn=retry_on_io)
+def write_clip(clip: Any, out_dir: str) -> dict:
+    """Write one clip's arrays atomically (never cached: files must exist after every run)."""
+    if isinstance(clip, dict):  # quarantined
+        return clip
+    return ingest_stage.write_clip(clip, Path(out_dir))
+
+
+def ingest_flow(cfg: ingest_stage.IngestConfig) -> dict:
+    """Stage ``ingest`` as a task map over the discovered clips (inside the pipeline flow)."""
+    t0 = time.perf_counter()
+    out_dir = Path(cfg.out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    remove_stale_temporaries(out_dir)
+    (out_dir / "clips.parquet").unlink(missing_ok=True)
+    items = ingest_stage.discover(cfg)
+    computed = ingest_clip.map(items, unmapped(cfg))
+    written = write_clip.map(computed, unmapped(str(out_dir)))
+    outcome = ClipOutcome()
+    for item, fut in zip(items, written):
+        fut.wait()
+        state = fut.state
+        if state.is_completed():
+            row = fut.result()
+        else:
+            row = quarantine_row(item.clip_id, item.path, "io_error", str(state.message))
+        (outcome.quarantined if row.get("quarantined") else outcome.rows).append(row)
+    report = ingest_stage.finalize(cfg, outcome, out_dir, time.perf_counter() - t0)
+    report["cached_tasks"] = sum(f.state.name == "Cached" for f in computed)
+    report["tasks"] = len(computed)
+    return report
+
+
+@flow(name="humanoid-lla")
+def pipeline(params_path: str = "params.yaml", overrides: tuple[str, ...] = (),
+             stages: tuple[str, ...] = ALL_STAGES) -> dict:
+    """Run the selected stages in pipeline order; returns each stage's report summary."""
+    params = load_params(params_path, overrides)
+    reports: dict[str, dict] = {}
+    if "ingest" in stages:
+        cfg = from_mapping(ingest_stage.IngestConfig, params.get("ingest", {}), "ingest")
+        reports["ingest"] = ingest_flow(cfg)
+    return {k: {kk: vv for kk, vv in v.items() if not isinstance(vv, list)}
+            for k, v in reports.items()}
+
+
+def task_runner(name: str, workers: int) -> Any:
+    """The Prefect task runner for ``--runner``."""
+    from prefect.task_runners import ProcessPoolTaskRunner, ThreadPoolTaskRunner
+
+    if name == "local":
+        return ThreadPoolTaskRunner(max_workers=workers)
+    if name == "process":
+        return ProcessPoolTaskRunner(max_workers=workers)
+    raise SystemExit(f"--runner {name!r}: choose one of {RUNNERS}")
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--params", default="params.yaml", help="parameter file")
+    ap.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                    help="override a parameter (repeatable)")
+    ap.add_argument("--stages", nargs="+", default=list(ALL_STAGES), choices=ALL_STAGES,
+                    help="stages to run, in pipeline order")
+    ap.add_argument("--runner", default="local", choices=RUNNERS, help="Prefect task runner")
+    ap.add_argument("--workers", type=int, default=2, help="task-runner workers")
+    args = ap.parse_args(argv)
+    flow_ = pipeline.with_options(task_runner=task_runner(args.runner, args.workers))
+    import json
+
+    result = flow_(args.params, tuple(args.overrides), tuple(args.stages))
+    print(json.dumps(result, indent=2, sort_keys=True))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
