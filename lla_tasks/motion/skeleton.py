@@ -51,7 +51,9 @@ NUM_JOINTS = len(JOINT_NAMES)
 JOINT_INDEX: dict[str, int] = {n: i for i, n in enumerate(JOINT_NAMES)}
 
 #: Parent of every joint (-1 for the root), the SMPL kinematic tree.
-PARENTS: tuple[int, ...] = (-1, 0, 0, 0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 9, 9, 12, 13, 14, 16, 17, 18, 19)
+PARENTS: tuple[int, ...] = (
+    -1, 0, 0, 0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 9, 9, 12, 13, 14, 16, 17, 18, 19,
+)
 
 LEFT_RIGHT_PAIRS: tuple[tuple[int, int], ...] = tuple(
     (JOINT_INDEX[n], JOINT_INDEX["right_" + n[len("left_"):]])
@@ -117,7 +119,7 @@ _ZUP_TO_YUP = np.array([[0.0, 1.0, 0.0], [0.0, 0.0, 1.0], [1.0, 0.0, 0.0]])
 
 
 def zup_to_yup(points: np.ndarray) -> np.ndarray:
-    """Rotate ``(..., 3)`` points from the Z-up frame to HumanML3D's Y-up frame (a proper rotation)."""
+    """Rotate ``(..., 3)`` points from Z-up to HumanML3D's Y-up frame (a proper rotation)."""
     return points @ _ZUP_TO_YUP.T
 
 
