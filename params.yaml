@@ -12,6 +12,10 @@ ingest:
   val_fraction: 0.1
   test_fraction: 0.1
   workers: 1
+  floor:                   # mocap clips: shift so stance feet rest on z = 0
+    enabled: true
+    toe_height: 0.03       # SMPL toe joint above the sole in stance (m)
+    stance_speed: 0.3      # m/s
   synthetic:               # the embedded procedural source (default data)
     enabled: true
     num_clips: 96

@@ -150,8 +150,13 @@ def discover_amass(cfg: AmassSourceConfig) -> list[SourceItem]:
         items = _discover_humanml3d(cfg, root, opts)
     else:
         items = [
-            SourceItem(f"amass_{_slug(str(f.relative_to(root).with_suffix('')))}", "amass",
-                       str(f), (), dict(opts))
+            SourceItem(
+                f"amass_{_slug(str(f.relative_to(root).with_suffix('')))}",
+                "amass",
+                str(f),
+                (),
+                dict(opts),
+            )
             for f in sorted(root.rglob("*.npz"))
             if f.name != "shape.npz"
         ]
@@ -176,10 +181,12 @@ def _discover_humanml3d(cfg: AmassSourceConfig, root: Path, opts: dict) -> list[
         whole = tuple(c.text for c in captions if c.start_s == 0.0 and c.end_s == 0.0)
         if not whole:
             continue
-        extra = {"start_frame_20fps": row.start_frame, "end_frame_20fps": row.end_frame}
+        extra = {"start_frame_20fps": row.start_frame, "end_frame_20fps": row.end_frame,
+                 "lead_trim_s": row.lead_trim_s}
         items.append(
-            SourceItem(f"hml_{Path(row.new_name).stem}", "amass", str(npz), whole,
-                       {**opts, **extra})
+            SourceItem(
+                f"hml_{Path(row.new_name).stem}", "amass", str(npz), whole, {**opts, **extra}
+            )
         )
     return items
 
@@ -212,8 +219,10 @@ def _load_amass_item(item: SourceItem) -> HumanMotion:
     )
     if "start_frame_20fps" not in item.options:
         return motion
-    # HumanML3D frame ranges index the 20 fps sequence (end -1 = to the end).
+    # HumanML3D drops a dataset-specific lead (e.g. 3 s of Eyes_Japan) from the 20 fps
+    # sequence, then its frame range indexes what remains (end -1 = to the end).
     joints = resample_joints(motion.joints, motion.fps, 20.0)
+    joints = joints[int(round(item.options.get("lead_trim_s", 0.0) * 20.0)):]
     start, end = item.options["start_frame_20fps"], item.options["end_frame_20fps"]
     joints = joints[start:] if end < 0 else joints[start:end]
     return HumanMotion(joints, 20.0, item.texts, {**motion.meta, "humanml3d_range": [start, end]})

@@ -93,10 +93,12 @@ def bone_lengths(joints: np.ndarray) -> np.ndarray:
 
 
 def standing_height(joints: np.ndarray) -> float:
-    """Subject height estimate in metres from the mean bone lengths of the whole clip.
+    """Subject height estimate in metres from the clip's mean leg length.
 
-    Sum of the leg chain (hip→knee→ankle, mean of both sides), pelvis→spine→neck→head, plus a
-    head-top (0.10 m) and a heel/sole allowance (0.06 m) that the SMPL joints do not reach.
+    Uses the Drillis–Contini segment proportions (hip joint at 0.530·H, ankle at 0.039·H, so
+    hip→knee→ankle = 0.491·H). The leg is used because it is the one chain every source maps
+    the same way; the trunk and head joints of BVH skeletons do not sit where SMPL's do (CMU's
+    neck and collars coincide with its upper spine), which would bias a whole-body sum.
 
     Args:
         joints: ``(T, 22, 3)`` joint positions in metres.
@@ -109,9 +111,11 @@ def standing_height(joints: np.ndarray) -> float:
     leg = 0.5 * (
         length("left_knee") + length("left_ankle") + length("right_knee") + length("right_ankle")
     )
-    hip_drop = 0.5 * (length("left_hip") + length("right_hip")) * 0.5
-    trunk = length("spine1") + length("spine2") + length("spine3") + length("neck") + length("head")
-    return leg + hip_drop + trunk + 0.10 + 0.06
+    return leg / LEG_TO_HEIGHT
+
+
+#: Hip→knee→ankle length as a share of standing height (Drillis & Contini, 1966).
+LEG_TO_HEIGHT = 0.530 - 0.039
 
 
 # Z-up (x forward, y left, z up) <-> HumanML3D's Y-up (x left, y up, z forward).

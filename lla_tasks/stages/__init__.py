@@ -1,4 +1,5 @@
-"""One thin entry per pipeline stage: ``run(cfg, ...)`` reads declared inputs, writes declared outputs.
+"""One thin entry per pipeline stage.
 
-dvc.yaml (through the ``lla`` CLI) and the Prefect flow call the same functions.
+Each ``run(cfg)`` reads its declared inputs and writes its declared outputs; dvc.yaml
+(through the ``lla`` CLI) and the Prefect flow call the same functions.
 """

@@ -30,6 +30,7 @@ from lla_tasks.io.sources import (
     load_item,
 )
 from lla_tasks.motion.clip import resample_joints, validate_joints
+from lla_tasks.motion.floor import place_on_floor
 from lla_tasks.motion.skeleton import standing_height
 from lla_tasks.motion.synthetic import SyntheticConfig, synthetic_specs
 from lla_tasks.stages.runner import ClipOutcome, map_clips
@@ -46,6 +47,24 @@ __all__ = [
 ]
 
 log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class FloorConfig:
+    """Floor placement of mocap clips (the synthetic source is on the floor by construction)."""
+
+    enabled: bool = True
+    """Shift mocap clips vertically so stance feet rest on z = 0."""
+    toe_height: float = 0.03
+    """Height (m) of the SMPL toe joint above the sole in stance (the synthetic body's value)."""
+    stance_speed: float = 0.3
+    """Horizontal speed (m/s) under which the lowest foot joint counts as in stance."""
+
+    def __post_init__(self) -> None:
+        if not 0 <= self.toe_height <= 0.1:
+            raise ValueError("`toe_height` must be in [0, 0.1] m")
+        if self.stance_speed <= 0:
+            raise ValueError("`stance_speed` must be > 0")
 
 
 @dataclass(frozen=True)
@@ -70,6 +89,8 @@ class IngestConfig:
     """Share of clips in the test split."""
     workers: int = 1
     """Processes for per-clip work (1 = in process)."""
+    floor: FloorConfig = field(default_factory=FloorConfig)
+    """Floor placement of mocap sources."""
     synthetic: SyntheticConfig = field(default_factory=SyntheticConfig)
     """The embedded procedural source (the default data)."""
     bvh: BvhSourceConfig = field(default_factory=BvhSourceConfig)
@@ -143,7 +164,11 @@ def process_item(item: SourceItem, cfg: IngestConfig) -> IngestedClip:
         if "shape" in problem:
             reason = "bad_shape"
         raise BadClipError(item.path, reason, problem)
-    joints = resample_joints(motion.joints, motion.fps, cfg.fps)
+    native = motion.joints.astype(np.float32)
+    if cfg.floor.enabled and item.source != "synthetic":
+        native, _ = place_on_floor(native, motion.fps, cfg.floor.toe_height,
+                                   cfg.floor.stance_speed)
+    joints = resample_joints(native, motion.fps, cfg.fps)
     if joints.shape[0] < cfg.min_frames:
         raise BadClipError(item.path, "too_short",
                            f"{joints.shape[0]} frames at {cfg.fps:g} fps < {cfg.min_frames}")
@@ -164,8 +189,7 @@ def process_item(item: SourceItem, cfg: IngestConfig) -> IngestedClip:
                                       cfg.test_fraction),
         height_m=round(float(height), 4), content_sha256=clip_store.array_sha256(joints),
     )
-    return IngestedClip(clip_store.record_as_dict(record), motion.joints.astype(np.float32),
-                        joints, features)
+    return IngestedClip(clip_store.record_as_dict(record), native, joints, features)
 
 
 def write_clip(clip: IngestedClip, out_dir: Path) -> dict:

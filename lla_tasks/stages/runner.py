@@ -40,7 +40,8 @@ class ClipOutcome:
 
 def quarantine_row(clip_id: str, path: str, reason: str, detail: str) -> dict:
     """The quarantine record of one clip (``quarantined`` is True)."""
-    return {"clip_id": clip_id, "path": path, "reason": reason, "detail": detail, "quarantined": True}
+    return {"clip_id": clip_id, "path": path, "reason": reason, "detail": detail,
+            "quarantined": True}
 
 
 def run_guarded(fn: Callable[[Any], dict], item: Any, clip_id: str, path: str) -> dict:

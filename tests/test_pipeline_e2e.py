@@ -1,0 +1,89 @@
+"""End-to-end smoke run: ``dvc repro`` of the whole pipeline in a scratch copy of the repo.
+
+Small params (few clips, tiny budgets) so it fits in `make test`; it checks that every stage
+runs from a clean checkout, that a second ``dvc repro`` is a no-op, and that changing one
+ingest param that does not change its outputs reruns ingest only.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import yaml
+
+from .conftest import REPO_ROOT, shared_root
+
+#: Parameter overrides that make every stage small enough for the test suite.
+SMOKE = {
+    ("ingest", "synthetic", "num_clips"): 6,
+}
+
+
+def _env() -> dict[str, str]:
+    env = dict(os.environ)
+    env["PATH"] = str(Path(sys.executable).parent) + os.pathsep + env.get("PATH", "")
+    menagerie = shared_root() / "menagerie"
+    if menagerie.is_dir():
+        env.setdefault("MENAGERIE_ROOT", str(menagerie))
+    env.setdefault("MUJOCO_GL", "egl")
+    return env
+
+
+def _copy_repo(dst: Path) -> None:
+    files = subprocess.run(["git", "ls-files", "--cached", "--others", "--exclude-standard"],
+                           cwd=REPO_ROOT, check=True, capture_output=True, text=True).stdout
+    for rel in files.split():
+        src = REPO_ROOT / rel
+        if src.is_file() and not rel.startswith("tests/"):
+            (dst / rel).parent.mkdir(parents=True, exist_ok=True)
+            shutil.copy2(src, dst / rel)
+
+
+def _set(params: dict, key: tuple[str, ...], value) -> None:
+    node = params
+    for k in key[:-1]:
+        node = node[k]
+    node[key[-1]] = value
+
+
+def _run(args: list[str], cwd: Path) -> str:
+    res = subprocess.run(args, cwd=cwd, env=_env(), capture_output=True, text=True)
+    assert res.returncode == 0, f"{args} failed:\n{res.stdout}\n{res.stderr}"
+    return res.stdout + res.stderr
+
+
+@pytest.mark.slow
+def test_dvc_repro_end_to_end(tmp_path) -> None:
+    """Every stage runs under dvc; rerun is a no-op; a no-effect ingest param reruns ingest only."""
+    repo = tmp_path / "repo"
+    repo.mkdir()
+    _copy_repo(repo)
+    params = yaml.safe_load((repo / "params.yaml").read_text())
+    for key, value in SMOKE.items():
+        _set(params, key, value)
+    (repo / "params.yaml").write_text(yaml.safe_dump(params, sort_keys=False))
+    _run(["git", "init", "-q"], repo)
+    _run(["git", "add", "-A"], repo)
+    _run(["git", "-c", "user.email=t@t", "-c", "user.name=t", "commit", "-qm", "smoke"], repo)
+
+    first = _run(["dvc", "repro"], repo)
+    stages = yaml.safe_load((repo / "dvc.yaml").read_text())["stages"]
+    for name in stages:
+        assert f"Running stage '{name}'" in first, first
+    assert (repo / "data" / "ingest" / "clips.parquet").exists()
+
+    second = _run(["dvc", "repro"], repo)
+    assert "Running stage" not in second, second
+
+    params["ingest"]["workers"] = 2  # same outputs, different params hash
+    (repo / "params.yaml").write_text(yaml.safe_dump(params, sort_keys=False))
+    third = _run(["dvc", "repro"], repo)
+    assert "Running stage 'ingest'" in third
+    others = [s for s in stages if s != "ingest"]
+    for name in others:
+        assert f"Running stage '{name}'" not in third, third
