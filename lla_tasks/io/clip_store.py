@@ -16,7 +16,10 @@ Table schema (``CLIP_SCHEMA``): ``clip_id`` str, ``source`` str (synthetic | bvh
 amass), ``path`` str (source file, or ``synthetic:<seed>:<index>``), ``fps`` float64 (20),
 ``frames`` int32 (at ``fps``), ``native_fps`` float64, ``native_frames`` int32, ``texts``
 list<str> (at least one caption), ``split`` str (train | val | test), ``height_m`` float64
-(estimated standing height), ``content_sha256`` str (of the 20 fps joints bytes).
+(estimated standing height), ``content_sha256`` str (of the 20 fps joints bytes); sanity
+figures: ``floor_shift_m`` (vertical shift applied by floor placement), ``bone_dev_mm`` (largest
+change of any bone length over the native-rate clip), ``roundtrip_mm`` (mean joint error of
+positions → HumanML3D-263 → positions).
 """
 
 from __future__ import annotations
@@ -62,6 +65,9 @@ class ClipRecord:
     split: str
     height_m: float
     content_sha256: str
+    floor_shift_m: float = 0.0
+    bone_dev_mm: float = 0.0
+    roundtrip_mm: float = 0.0
 
 
 def _schema():  # pyarrow imported lazily: it is slow to import
@@ -80,6 +86,9 @@ def _schema():  # pyarrow imported lazily: it is slow to import
             ("split", pa.string()),
             ("height_m", pa.float64()),
             ("content_sha256", pa.string()),
+            ("floor_shift_m", pa.float64()),
+            ("bone_dev_mm", pa.float64()),
+            ("roundtrip_mm", pa.float64()),
         ]
     )
 

@@ -31,7 +31,7 @@ from lla_tasks.io.sources import (
 )
 from lla_tasks.motion.clip import resample_joints, validate_joints
 from lla_tasks.motion.floor import place_on_floor
-from lla_tasks.motion.skeleton import standing_height
+from lla_tasks.motion.skeleton import bone_lengths, standing_height
 from lla_tasks.motion.synthetic import SyntheticConfig, synthetic_specs
 from lla_tasks.stages.runner import ClipOutcome, map_clips
 
@@ -164,10 +164,10 @@ def process_item(item: SourceItem, cfg: IngestConfig) -> IngestedClip:
         if "shape" in problem:
             reason = "bad_shape"
         raise BadClipError(item.path, reason, problem)
-    native = motion.joints.astype(np.float32)
+    native, shift = motion.joints.astype(np.float32), 0.0
     if cfg.floor.enabled and item.source != "synthetic":
-        native, _ = place_on_floor(native, motion.fps, cfg.floor.toe_height,
-                                   cfg.floor.stance_speed)
+        native, shift = place_on_floor(native, motion.fps, cfg.floor.toe_height,
+                                       cfg.floor.stance_speed)
     joints = resample_joints(native, motion.fps, cfg.fps)
     if joints.shape[0] < cfg.min_frames:
         raise BadClipError(item.path, "too_short",
@@ -188,8 +188,25 @@ def process_item(item: SourceItem, cfg: IngestConfig) -> IngestedClip:
         split=clip_store.assign_split(item.clip_id, cfg.split_seed, cfg.val_fraction,
                                       cfg.test_fraction),
         height_m=round(float(height), 4), content_sha256=clip_store.array_sha256(joints),
+        floor_shift_m=round(shift, 5), bone_dev_mm=round(_bone_deviation_mm(native), 4),
+        roundtrip_mm=round(_roundtrip_mm(joints, features), 6),
     )
     return IngestedClip(clip_store.record_as_dict(record), native, joints, features)
+
+
+def _bone_deviation_mm(joints: np.ndarray) -> float:
+    """Largest change of any bone's length over the clip (mm)."""
+    bl = bone_lengths(joints.astype(np.float64))  # (T, 21)
+    return float((bl.max(axis=0) - bl.min(axis=0)).max() * 1000.0)
+
+
+def _roundtrip_mm(joints: np.ndarray, features: np.ndarray) -> float:
+    """Mean joint error (mm) of positions → features → positions, in the features' frame."""
+    from lla_tasks.motion.humanml3d import canonicalize_joints, features_to_joints
+
+    rec = features_to_joints(features)
+    ref = canonicalize_joints(joints.astype(np.float64))[: len(rec)]
+    return float(np.linalg.norm(rec - ref, axis=-1).mean() * 1000.0)
 
 
 def write_clip(clip: IngestedClip, out_dir: Path) -> dict:
@@ -233,6 +250,7 @@ def finalize(cfg: IngestConfig, outcome: ClipOutcome, out_dir: Path, seconds: fl
         "frames": int(sum(r.frames for r in records)),
         "by_source": dict(sorted(by_source.items())),
         "splits": {s: sum(r.split == s for r in records) for s in ("train", "val", "test")},
+        "sanity": _sanity_summary(records),
         "quarantined": len(outcome.quarantined),
         "quarantine_reasons": outcome.reason_counts(),
         "quarantine": sorted(outcome.quarantined, key=lambda q: q["clip_id"]),
@@ -240,6 +258,17 @@ def finalize(cfg: IngestConfig, outcome: ClipOutcome, out_dir: Path, seconds: fl
     }
     atomic_write_json(out_dir / "report.json", {k: v for k, v in report.items() if k != "seconds"})
     return report
+
+
+def _sanity_summary(records: list[clip_store.ClipRecord]) -> dict:
+    """Worst-case sanity figures over the ingested clips (see the clip-table schema)."""
+    if not records:
+        return {}
+    return {
+        "max_bone_dev_mm": max(r.bone_dev_mm for r in records),
+        "max_roundtrip_mm": max(r.roundtrip_mm for r in records),
+        "height_m_range": [min(r.height_m for r in records), max(r.height_m for r in records)],
+    }
 
 
 def _describe(item: SourceItem) -> tuple[str, str]:
