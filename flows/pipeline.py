@@ -17,13 +17,19 @@ in the dashboard.
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import time
 from pathlib import Path
 from typing import Any
 
-from prefect import flow, task, unmapped
-from prefect.cache_policies import INPUTS, TASK_SOURCE
+# Project-local Prefect home (database + persisted task results) and no telemetry: the
+# machine may be offline, and a shared ~/.prefect database gets locked by parallel runs.
+os.environ.setdefault("PREFECT_HOME", str(Path(__file__).resolve().parents[1] / ".prefect"))
+os.environ.setdefault("PREFECT_SERVER_ANALYTICS_ENABLED", "false")
+
+from prefect import flow, task, unmapped  # noqa: E402
+from prefect.cache_policies import INPUTS, TASK_SOURCE  # noqa: E402
 
 if __package__ in (None, ""):  # `python flows/pipeline.py` from the repository root
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
