@@ -20,3 +20,20 @@ stages:
       - ingest
     outs:
       - data/ingest
+
+  retarget:
+    cmd: lla retarget
+    deps:
+      - data/ingest
+      - lla_tasks/stages/retarget.py
+      - lla_tasks/stages/runner.py
+      - lla_tasks/retarget
+      - lla_tasks/robots
+      - lla_tasks/io/clip_store.py
+      - lla_tasks/io/atomic.py
+    params:
+      - retarget
+    outs:
+      - data/retarget
+      - reports/retarget.md:
+          cache: false

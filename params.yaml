@@ -39,3 +39,34 @@ ingest:
     model_type: smplh
     humanml3d_root: ""
     max_clips: 0
+
+retarget:
+  ingest_dir: data/ingest
+  out_dir: data/retarget
+  report_md: reports/retarget.md
+  workers: 1
+  robots: [unitree_g1, booster_t1]
+  output_fps: 50.0          # control rate of the written qpos
+  feature_fps: 20.0         # canonical robot features (HumanML3D's rate)
+  seed: 0
+  menagerie_root: null      # null = MENAGERIE_ROOT or the mujoco-menagerie download
+  ik:                       # mink differential IK, warm-started frame to frame
+    solver: daqp
+    damping: 0.001
+    lm_damping: 0.03        # GMR uses 1; 0.03 halves key-body error on acrobatic clips
+    max_iterations: 2       # QP solves per frame
+    first_frame_iterations: 60
+    tolerance: 0.001
+    velocity_limit: 9.42477796   # 3*pi rad/s, as GMR
+    posture_cost: 0.05
+  stance:                   # stance detection on the human feet + foot locking
+    height_threshold_m: 0.04
+    speed_threshold_m_s: 0.4
+    min_duration_s: 0.06
+    max_gap_s: 0.05
+    blend_s: 0.08
+    lock_height_m: 0.03
+    release_height_m: 0.06
+    swing_clearance_m: 0.06
+    swing_rise_s: 0.08
+    clearance_scale: 1.0

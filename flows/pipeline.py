@@ -36,13 +36,16 @@ if __package__ in (None, ""):  # `python flows/pipeline.py` from the repository 
 
 from lla_tasks.config import from_mapping, load_params  # noqa: E402
 from lla_tasks.errors import BadClipError  # noqa: E402
+from lla_tasks.io import clip_store  # noqa: E402
 from lla_tasks.io.atomic import remove_stale_temporaries  # noqa: E402
 from lla_tasks.io.sources import SourceItem  # noqa: E402
+from lla_tasks.retarget.config import RetargetConfig  # noqa: E402
 from lla_tasks.stages import ingest as ingest_stage  # noqa: E402
+from lla_tasks.stages import retarget as retarget_stage  # noqa: E402
 from lla_tasks.stages.runner import ClipOutcome, quarantine_row  # noqa: E402
 
 RUNNERS = ("local", "process")
-ALL_STAGES = ("ingest",)
+ALL_STAGES = ("ingest", "retarget")
 
 
 def retry_on_io(task_: Any, task_run: Any, state: Any) -> bool:
@@ -56,19 +59,23 @@ def retry_on_io(task_: Any, task_run: Any, state: Any) -> bool:
     return False
 
 
+def _guarded(fn: Any, clip_id: str, path: str) -> Any:
+    """Run ``fn()``; a bad clip becomes its quarantine row, OSError propagates (retried)."""
+    try:
+        return fn()
+    except BadClipError as exc:
+        return quarantine_row(clip_id, exc.path, exc.reason, exc.detail or str(exc))
+    except OSError:
+        raise
+    except Exception as exc:  # noqa: BLE001 - one clip never kills the stage
+        return quarantine_row(clip_id, path, "unexpected_error", f"{type(exc).__name__}: {exc}")
+
+
 @task(cache_policy=INPUTS + TASK_SOURCE, persist_result=True, retries=2,
       retry_delay_seconds=1, retry_condition_fn=retry_on_io, task_run_name="ingest-{item.clip_id}")
 def ingest_clip(item: SourceItem, cfg: ingest_stage.IngestConfig) -> Any:
     """Load + featurise one clip (cached); a bad clip returns its quarantine row."""
-    try:
-        return ingest_stage.process_item(item, cfg)
-    except BadClipError as exc:
-        return quarantine_row(item.clip_id, exc.path, exc.reason, exc.detail or str(exc))
-    except OSError:
-        raise
-    except Exception as exc:  # noqa: BLE001 - one clip never kills the stage
-        return quarantine_row(item.clip_id, item.path, "unexpected_error",
-                              f"{type(exc).__name__}: {exc}")
+    return _guarded(lambda: ingest_stage.process_item(item, cfg), item.clip_id, item.path)
 
 
 @task(retries=2, retry_delay_seconds=1, retry_condition_fn=retry_on_io)
@@ -89,19 +96,63 @@ def ingest_flow(cfg: ingest_stage.IngestConfig) -> dict:
     items = ingest_stage.discover(cfg)
     computed = ingest_clip.map(items, unmapped(cfg))
     written = write_clip.map(computed, unmapped(str(out_dir)))
-    outcome = ClipOutcome()
-    for item, fut in zip(items, written):
-        fut.wait()
-        state = fut.state
-        if state.is_completed():
-            row = fut.result()
-        else:
-            row = quarantine_row(item.clip_id, item.path, "io_error", str(state.message))
-        (outcome.quarantined if row.get("quarantined") else outcome.rows).append(row)
+    rows, bad = _collect(list(written), [(it.clip_id, it.path) for it in items])
+    outcome = ClipOutcome(rows, bad)
     report = ingest_stage.finalize(cfg, outcome, out_dir, time.perf_counter() - t0)
     report["cached_tasks"] = sum(f.state.name == "Cached" for f in computed)
     report["tasks"] = len(computed)
     return report
+
+
+@task(cache_policy=INPUTS + TASK_SOURCE, persist_result=True, retries=2,
+      retry_delay_seconds=1, retry_condition_fn=retry_on_io,
+      task_run_name="retarget-{robot}-{rec.clip_id}")
+def retarget_clip(rec: clip_store.ClipRecord, cfg: RetargetConfig, robot: str) -> Any:
+    """Retarget one clip onto one robot (cached on the record, incl. its content hash)."""
+    return _guarded(lambda: retarget_stage.compute_record(rec, cfg, robot, cfg.ingest_dir),
+                    rec.clip_id, rec.path)
+
+
+@task(retries=2, retry_delay_seconds=1, retry_condition_fn=retry_on_io)
+def write_retargeted(clip: Any, out_dir: str) -> dict:
+    """Write one retargeted clip's arrays atomically (never cached)."""
+    if isinstance(clip, dict):
+        return clip
+    return retarget_stage.write_retargeted(clip, out_dir)
+
+
+def _collect(futures: list, labels: list[tuple[str, str]]) -> tuple[list[dict], list[dict]]:
+    """Rows and quarantine rows of a task map, in order; failed tasks become ``io_error``."""
+    rows: list[dict] = []
+    bad: list[dict] = []
+    for (clip_id, path), fut in zip(labels, futures, strict=True):
+        fut.wait()
+        row = (fut.result() if fut.state.is_completed()
+               else quarantine_row(clip_id, path, "io_error", str(fut.state.message)))
+        (bad if row.get("quarantined") else rows).append(row)
+    return rows, bad
+
+
+def retarget_flow(cfg: RetargetConfig) -> dict:
+    """Stage ``retarget`` as one task map per robot (inside the pipeline flow)."""
+    records = clip_store.read_clip_table(Path(cfg.ingest_dir))
+    labels = [(r.clip_id, r.path) for r in records]
+    summary: dict = {"stage": "retarget", "robots": list(cfg.robots), "clips": len(records)}
+    cached = tasks = 0
+    for robot in cfg.robots:
+        folder = Path(cfg.out_dir) / robot
+        folder.mkdir(parents=True, exist_ok=True)
+        remove_stale_temporaries(folder)
+        (folder / "quality.parquet").unlink(missing_ok=True)
+        computed = retarget_clip.map(records, unmapped(cfg), unmapped(robot))
+        written = write_retargeted.map(computed, unmapped(cfg.out_dir))
+        rows, bad = _collect(list(written), labels)
+        report = retarget_stage.finalize(cfg, robot, rows + bad, cfg.out_dir)
+        summary[robot] = {k: v for k, v in report.items() if k != "quarantine"}
+        cached += sum(f.state.name == "Cached" for f in computed)
+        tasks += len(computed)
+    summary["cached_tasks"], summary["tasks"] = cached, tasks
+    return summary
 
 
 @flow(name="humanoid-lla")
@@ -113,6 +164,9 @@ def pipeline(params_path: str = "params.yaml", overrides: tuple[str, ...] = (),
     if "ingest" in stages:
         cfg = from_mapping(ingest_stage.IngestConfig, params.get("ingest", {}), "ingest")
         reports["ingest"] = ingest_flow(cfg)
+    if "retarget" in stages:
+        rcfg = from_mapping(RetargetConfig, params.get("retarget", {}), "retarget")
+        reports["retarget"] = retarget_flow(rcfg)
     return {k: {kk: vv for kk, vv in v.items() if not isinstance(vv, list)}
             for k, v in reports.items()}
 

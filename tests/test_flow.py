@@ -25,24 +25,33 @@ def _folder(folder: Path) -> dict[str, bytes]:
             if p.is_file()}
 
 
+def _overrides(root: Path) -> tuple[str, ...]:
+    return (f"ingest.out_dir={root / 'ingest'}", "ingest.synthetic.num_clips=3",
+            "ingest.synthetic.seed=11", f"retarget.ingest_dir={root / 'ingest'}",
+            f"retarget.out_dir={root / 'retarget'}", f"retarget.report_md={root / 'rt.md'}",
+            "retarget.robots=[unitree_g1]")
+
+
 @pytest.mark.slow
-def test_flow_matches_stage_and_second_run_is_cached(harness, tmp_path) -> None:
-    """Flow outputs equal ``lla ingest``'s bytes; a second run reuses every cached task."""
+def test_flow_matches_stages_and_second_run_is_cached(harness, tmp_path, menagerie_root) -> None:
+    """Flow outputs equal the stage functions' bytes; a second run reuses every cached task."""
     from flows.pipeline import pipeline
     from lla_tasks.config import from_mapping, load_params
-    from lla_tasks.stages import ingest
+    from lla_tasks.retarget.config import RetargetConfig
+    from lla_tasks.stages import ingest, retarget
 
-    overrides = (f"ingest.out_dir={tmp_path / 'flow'}", "ingest.synthetic.num_clips=4",
-                 "ingest.synthetic.seed=11")
-    first = pipeline(str(REPO_ROOT / "params.yaml"), overrides, ("ingest",))
-    assert first["ingest"]["clips"] == 4
-    second = pipeline(str(REPO_ROOT / "params.yaml"), overrides, ("ingest",))
-    assert second["ingest"]["cached_tasks"] == second["ingest"]["tasks"] == 4
+    params_file = str(REPO_ROOT / "params.yaml")
+    first = pipeline(params_file, _overrides(tmp_path / "flow"), ("ingest", "retarget"))
+    assert first["ingest"]["clips"] == 3 and first["retarget"]["tasks"] == 3
+    second = pipeline(params_file, _overrides(tmp_path / "flow"), ("ingest", "retarget"))
+    assert second["ingest"]["cached_tasks"] == second["ingest"]["tasks"] == 3
+    assert second["retarget"]["cached_tasks"] == second["retarget"]["tasks"] == 3
 
-    params = load_params(REPO_ROOT / "params.yaml",
-                         [*overrides[1:], f"ingest.out_dir={tmp_path / 'cli'}"])
+    params = load_params(REPO_ROOT / "params.yaml", list(_overrides(tmp_path / "cli")))
     ingest.run(from_mapping(ingest.IngestConfig, params["ingest"], "ingest"))
-    assert _folder(tmp_path / "flow") == _folder(tmp_path / "cli")
+    retarget.run(from_mapping(RetargetConfig, params["retarget"], "retarget"))
+    for sub in ("ingest", "retarget"):
+        assert _folder(tmp_path / "flow" / sub) == _folder(tmp_path / "cli" / sub), sub
 
 
 def test_retry_condition_is_io_only() -> None:
