@@ -95,6 +95,12 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--data", default=None, help="input data path (stage-specific default)")
     bench.add_argument("--robot", default="unitree_g1", help="robot for robot stages")
     _add_common(bench)
+    plot = sub.add_parser("plot-retarget", help="plot one retargeted frame beside the human")
+    plot.add_argument("clip", help="clip id in the ingest table, e.g. bvh_131_01")
+    plot.add_argument("--robot", default="unitree_g1", help="robot name (default: %(default)s)")
+    plot.add_argument("--frame", type=int, default=None, help="input-rate frame (default: middle)")
+    plot.add_argument("--out", default=None, help="PNG path (default: reports/retarget_<clip>.png)")
+    _add_common(plot)
     return parser
 
 
@@ -109,6 +115,29 @@ def _run_bench(args: argparse.Namespace) -> dict:
     return getattr(importlib.import_module(module), fn)(args)
 
 
+def _plot_retarget(args: argparse.Namespace) -> str:
+    """Retarget one ingested clip and draw one frame (robot key bodies beside the human)."""
+    from pathlib import Path
+
+    from lla_tasks.io import clip_store
+    from lla_tasks.retarget.plot import plot_retarget_frame
+    from lla_tasks.retarget.retarget import retarget_motion, robot_context
+    from lla_tasks.robots.registry import get_robot
+
+    cfg = stage_config("retarget", args.params, args.overrides)
+    rec = next((r for r in clip_store.read_clip_table(Path(cfg.ingest_dir))
+                if r.clip_id == args.clip), None)
+    if rec is None:
+        raise LlaError(f"clip {args.clip!r} is not in {cfg.ingest_dir}/clips.parquet")
+    joints = clip_store.load_clip_joints(Path(cfg.ingest_dir), rec.clip_id, native=True)
+    ctx = robot_context(get_robot(args.robot), cfg.menagerie_root)
+    result = retarget_motion(joints, rec.native_fps, ctx, cfg)
+    frame = len(joints) // 2 if args.frame is None else args.frame
+    out = args.out or f"reports/retarget_{rec.clip_id}_{args.robot}.png"
+    return str(plot_retarget_frame(result, ctx, joints, rec.native_fps, frame, out,
+                                   title=f"{args.robot} {rec.clip_id} frame {frame}"))
+
+
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     logging.basicConfig(level=logging.DEBUG if args.verbose else logging.INFO,
@@ -116,6 +145,9 @@ def main(argv: list[str] | None = None) -> int:
     try:
         if args.command == "bench":
             print(json.dumps(_run_bench(args), indent=2, sort_keys=True))
+            return 0
+        if args.command == "plot-retarget":
+            print(_plot_retarget(args))
             return 0
         cfg = stage_config(args.command, args.params, args.overrides)
         report = STAGES[args.command].run()(cfg)

@@ -46,3 +46,16 @@ def test_missing_source_folder_is_a_clear_error(tmp_path, capsys) -> None:
                "--set", f"ingest.bvh.paths=[{tmp_path / 'nowhere'}]"])
     assert rc == 2
     assert "nowhere" in capsys.readouterr().err
+
+
+def test_plot_retarget_writes_png(tmp_path, menagerie_root) -> None:
+    """``lla plot-retarget`` retargets one ingested clip and writes a PNG."""
+    ing = tmp_path / "ingest"
+    assert main(["ingest", "--params", str(REPO_ROOT / "params.yaml"),
+                 "--set", f"ingest.out_dir={ing}", "--set", "ingest.synthetic.num_clips=1"]) == 0
+    out = tmp_path / "frame.png"
+    rc = main(["plot-retarget", "syn_0000", "--params", str(REPO_ROOT / "params.yaml"),
+               "--set", f"retarget.ingest_dir={ing}", "--out", str(out), "--frame", "5"])
+    assert rc == 0 and out.stat().st_size > 10_000
+    assert main(["plot-retarget", "nope", "--params", str(REPO_ROOT / "params.yaml"),
+                 "--set", f"retarget.ingest_dir={ing}"]) == 2
