@@ -44,7 +44,7 @@ from lla_tasks.stages import ingest as ingest_stage  # noqa: E402
 from lla_tasks.stages import retarget as retarget_stage  # noqa: E402
 from lla_tasks.stages.runner import ClipOutcome, quarantine_row  # noqa: E402
 
-RUNNERS = ("local", "process")
+RUNNERS = ("local", "process", "dask", "ray")
 ALL_STAGES = ("ingest", "retarget")
 
 
@@ -171,14 +171,34 @@ def pipeline(params_path: str = "params.yaml", overrides: tuple[str, ...] = (),
             for k, v in reports.items()}
 
 
-def task_runner(name: str, workers: int) -> Any:
-    """The Prefect task runner for ``--runner``."""
+def task_runner(name: str, workers: int, address: str | None = None) -> Any:
+    """The Prefect task runner for ``--runner``.
+
+    ``local`` runs tasks in threads of this process, ``process`` in worker processes; ``dask``
+    starts a local Dask cluster of ``workers`` single-threaded processes (or connects to
+    ``address``); ``ray`` starts a local Ray runtime with ``workers`` CPUs (or joins the
+    cluster at ``address``, e.g. ``ray://head:10001``).
+    """
     from prefect.task_runners import ProcessPoolTaskRunner, ThreadPoolTaskRunner
 
     if name == "local":
         return ThreadPoolTaskRunner(max_workers=workers)
     if name == "process":
         return ProcessPoolTaskRunner(max_workers=workers)
+    if name == "dask":
+        from prefect_dask import DaskTaskRunner
+
+        if address:
+            return DaskTaskRunner(address=address)
+        return DaskTaskRunner(cluster_kwargs={"n_workers": workers, "threads_per_worker": 1,
+                                              "processes": True, "dashboard_address": None})
+    if name == "ray":
+        from prefect_ray import RayTaskRunner
+
+        if address:
+            return RayTaskRunner(address=address)
+        return RayTaskRunner(init_kwargs={"num_cpus": workers, "include_dashboard": False,
+                                          "log_to_driver": False})
     raise SystemExit(f"--runner {name!r}: choose one of {RUNNERS}")
 
 
@@ -191,8 +211,11 @@ def main(argv: list[str] | None = None) -> int:
                     help="stages to run, in pipeline order")
     ap.add_argument("--runner", default="local", choices=RUNNERS, help="Prefect task runner")
     ap.add_argument("--workers", type=int, default=2, help="task-runner workers")
+    ap.add_argument("--address", default=None,
+                    help="existing Dask scheduler or Ray cluster address (dask/ray runners)")
     args = ap.parse_args(argv)
-    flow_ = pipeline.with_options(task_runner=task_runner(args.runner, args.workers))
+    runner = task_runner(args.runner, args.workers, args.address)
+    flow_ = pipeline.with_options(task_runner=runner)
     import json
 
     result = flow_(args.params, tuple(args.overrides), tuple(args.stages))

@@ -67,3 +67,20 @@ def test_retry_condition_is_io_only() -> None:
 
     assert retry_on_io(None, None, State(OSError("disk")))
     assert not retry_on_io(None, None, State(ValueError("bug")))
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("runner", ["dask", "ray"])
+def test_cluster_runner_matches_local(harness, tmp_path, menagerie_root, runner) -> None:
+    """A local 2-worker Dask/Ray cluster writes byte-identical outputs to the local runner."""
+    pytest.importorskip(f"prefect_{runner}")
+    from flows.pipeline import pipeline, task_runner
+
+    params_file = str(REPO_ROOT / "params.yaml")
+    stages = ("ingest", "retarget")
+    local = pipeline.with_options(task_runner=task_runner("local", 2))
+    local(params_file, _overrides(tmp_path / "local") + ("ingest.synthetic.seed=5",), stages)
+    cluster = pipeline.with_options(task_runner=task_runner(runner, 2))
+    cluster(params_file, _overrides(tmp_path / runner) + ("ingest.synthetic.seed=5",), stages)
+    for sub in stages:
+        assert _folder(tmp_path / runner / sub) == _folder(tmp_path / "local" / sub), sub
