@@ -12,11 +12,13 @@ key.sub=value`` overrides, validates the block into its frozen config, and calls
 from __future__ import annotations
 
 import argparse
+import importlib
 import json
 import logging
 import sys
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 from lla_tasks.config import from_mapping, load_params
 from lla_tasks.errors import LlaError
@@ -24,45 +26,42 @@ from lla_tasks.errors import LlaError
 __all__ = ["main", "STAGES"]
 
 
+def _load(ref: str) -> Any:
+    """Import ``"package.module:attr"`` lazily (heavy stacks load only when used)."""
+    module, attr = ref.split(":")
+    return getattr(importlib.import_module(module), attr)
+
+
 @dataclass(frozen=True)
 class StageEntry:
-    """How the CLI runs one stage: its params block, config class and ``run``."""
+    """How the CLI runs one stage: its params block, config class and ``run`` (lazy refs)."""
 
     block: str
-    config: Callable[[], type]
-    run: Callable[[], Callable]
+    config_ref: str
+    run_ref: str
     help: str
 
+    def config(self) -> type:
+        return _load(self.config_ref)
 
-def _ingest_cfg() -> type:
-    from lla_tasks.stages.ingest import IngestConfig
-
-    return IngestConfig
-
-
-def _ingest_run() -> Callable:
-    from lla_tasks.stages.ingest import run
-
-    return run
+    def run(self) -> Callable:
+        return _load(self.run_ref)
 
 
-def _retarget_cfg() -> type:
-    from lla_tasks.retarget.config import RetargetConfig
-
-    return RetargetConfig
-
-
-def _retarget_run() -> Callable:
-    from lla_tasks.stages.retarget import run
-
-    return run
-
-
+#: Stages in pipeline order (data flows one way, top to bottom).
 STAGES: dict[str, StageEntry] = {
-    "ingest": StageEntry("ingest", _ingest_cfg, _ingest_run,
+    "ingest": StageEntry("ingest", "lla_tasks.stages.ingest:IngestConfig",
+                         "lla_tasks.stages.ingest:run",
                          "mocap sources -> SMPL-22 joints + HumanML3D-263 features (20 fps)"),
-    "retarget": StageEntry("retarget", _retarget_cfg, _retarget_run,
-                           "human clips -> robot qpos (50 Hz) + features (20 fps), with mink IK"),
+    "retarget": StageEntry("retarget", "lla_tasks.retarget.config:RetargetConfig",
+                           "lla_tasks.stages.retarget:run",
+                           "human clips -> robot qpos (50 Hz) + features (20 fps), mink IK"),
+}
+
+#: ``lla bench <name>``: a function taking the parsed arguments and returning a JSON dict.
+BENCHES: dict[str, str] = {
+    "ingest": "lla_tasks.bench:bench_ingest",
+    "retarget": "lla_tasks.bench:bench_retarget",
 }
 
 
@@ -90,7 +89,7 @@ def build_parser() -> argparse.ArgumentParser:
     for name, entry in STAGES.items():
         _add_common(sub.add_parser(name, help=entry.help, description=entry.help))
     bench = sub.add_parser("bench", help="benchmark a stage and print JSON figures")
-    bench.add_argument("stage", choices=sorted(_bench_registry()), help="what to benchmark")
+    bench.add_argument("stage", choices=sorted(BENCHES), help="what to benchmark")
     bench.add_argument("--repeats", type=int, default=3, help="repeats (median reported)")
     bench.add_argument("--data", default=None, help="input data path (stage-specific default)")
     bench.add_argument("--robot", default="unitree_g1", help="robot for robot stages")
@@ -104,15 +103,8 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def _bench_registry() -> dict[str, str]:
-    return {"ingest": "lla_tasks.bench:bench_ingest", "retarget": "lla_tasks.bench:bench_retarget"}
-
-
 def _run_bench(args: argparse.Namespace) -> dict:
-    import importlib
-
-    module, fn = _bench_registry()[args.stage].split(":")
-    return getattr(importlib.import_module(module), fn)(args)
+    return _load(BENCHES[args.stage])(args)
 
 
 def _plot_retarget(args: argparse.Namespace) -> str:
