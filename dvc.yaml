@@ -37,3 +37,39 @@ stages:
       - data/retarget
       - reports/retarget.md:
           cache: false
+
+  render:
+    cmd: lla render
+    deps:
+      - data/ingest
+      - data/retarget
+      - lla_tasks/stages/render.py
+      - lla_tasks/stages/runner.py
+      - lla_tasks/render
+      - lla_tasks/robots
+      - lla_tasks/io/clip_store.py
+      - lla_tasks/io/atomic.py
+    params:
+      - render
+    outs:
+      - data/render
+
+  annotate:
+    cmd: lla annotate
+    deps:
+      - data/ingest
+      - data/render
+      - lla_tasks/stages/annotate.py
+      - lla_tasks/stages/runner.py
+      - lla_tasks/annotate
+      - lla_tasks/render/video.py
+      - lla_tasks/io/clip_store.py
+      - lla_tasks/io/atomic.py
+    params:
+      - annotate
+    outs:
+      - data/annotate/annotations.parquet
+      - data/annotate/report.json
+      - data/annotate/cache:
+          persist: true
+          cache: false

@@ -70,3 +70,77 @@ retarget:
     swing_clearance_m: 0.06
     swing_rise_s: 0.08
     clearance_scale: 1.0
+
+render:
+  ingest_dir: data/ingest
+  retarget_dir: data/retarget
+  robot: unitree_g1
+  out_dir: data/render
+  subjects: [human, robot]   # robot only where data/retarget/<robot>/qpos/<clip>.npy exists
+  width: 320
+  height: 240
+  frame_stride: 2            # every 2nd 20 fps frame -> 10 fps videos
+  grid_rows: 2
+  grid_cols: 4
+  grid_subject: human        # the VLM sees the human skeleton
+  max_clips: 0               # 0 = all
+  workers: 1
+  shadows: false             # the shadow pass costs ~3x under Mesa software GL
+  camera_distance: 3.2       # m, for a 1.7 m subject
+  camera_azimuth: 45.0       # deg from the subject's initial front, towards its left
+  camera_elevation: -15.0
+  camera_smoothing_s: 0.5
+  robot_meshes: false        # collision capsules: ~5x faster than the visual meshes on CPU
+  menagerie_root: ""         # "" = MENAGERIE_ROOT (the Makefile sets it)
+annotate:
+  ingest_dir: data/ingest
+  render_dir: data/render
+  out_dir: data/annotate
+  cache_dir: ""              # "" = data/annotate/cache (declare it persist in dvc.yaml)
+  backend: kinematic         # kinematic | transformers | openai
+  visual: grid               # grid (the frame grid PNG) | frames (num_frames frames of human.mp4)
+  num_frames: 8
+  max_clips: 0
+  max_steps: 8
+  max_step_chars: 300
+  max_chars: 2000
+  prompts:
+    system: >-
+      You are a motion analyst. You are shown frames rendered from a human motion capture clip:
+      a capsule skeleton on a checkered floor whose squares are 0.5 m wide; the left arm and leg
+      are blue, the right arm and leg red, the trunk and head grey. Frames are in time order and
+      labelled with their number and time. You explain the motion as a chain of thought: the
+      ordered body movements that make it up.
+    user: >-
+      The clip lasts {seconds:.1f} s and its description is: "{caption}".
+      Looking at the {frames} frame(s), break the motion into at most {max_steps} steps in the
+      order they happen. Each step is one movement: say which body parts move, the direction
+      (forward, backward, left, right from the person's own point of view), how far or how many
+      times. Answer only with numbered lines: "1. ...", "2. ...".
+  kinematic:                 # thresholds for a 1.7 m subject (scaled by height)
+    contact_height: 0.05     # m: foot in contact below this
+    air_height: 0.05         # m: every joint above this = airborne
+    walk_speed: 0.15         # m/s pelvis, with a stepping foot
+    step_speed: 0.4          # m/s foot speed of a step
+    run_speed: 2.0           # m/s: running even without detected flight phases
+    turn_min_deg: 35.0
+    min_segment_s: 0.5
+    smooth_s: 0.3
+    punch_speed: 1.2         # m/s forward wrist speed (relative to the shoulder)
+    kick_speed: 2.5          # m/s forward foot speed (relative to the pelvis)
+    squat_drop: 0.2          # m pelvis drop
+    bow_pitch_deg: 25.0
+  transformers:
+    checkpoint_dir: ""       # a local Qwen2.5-VL checkpoint folder (no downloads)
+    max_new_tokens: 256
+    device: cpu
+    dtype: float32
+    visual: images           # images | video (video needs torchvision)
+  openai:
+    base_url: http://127.0.0.1:8000/v1
+    model: Qwen/Qwen2.5-VL-7B-Instruct
+    api_key_env: OPENAI_API_KEY
+    timeout_s: 120.0
+    max_tokens: 512
+    temperature: 0.0
+    retries: 2

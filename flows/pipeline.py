@@ -27,6 +27,8 @@ from typing import Any
 # machine may be offline, and a shared ~/.prefect database gets locked by parallel runs.
 os.environ.setdefault("PREFECT_HOME", str(Path(__file__).resolve().parents[1] / ".prefect"))
 os.environ.setdefault("PREFECT_SERVER_ANALYTICS_ENABLED", "false")
+# MuJoCo picks its GL backend at first import; off-screen rendering needs EGL (software Mesa).
+os.environ.setdefault("MUJOCO_GL", "egl")
 
 from prefect import flow, task, unmapped  # noqa: E402
 from prefect.cache_policies import INPUTS, TASK_SOURCE  # noqa: E402
@@ -34,18 +36,20 @@ from prefect.cache_policies import INPUTS, TASK_SOURCE  # noqa: E402
 if __package__ in (None, ""):  # `python flows/pipeline.py` from the repository root
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from lla_tasks.annotate.config import AnnotateConfig  # noqa: E402
 from lla_tasks.config import from_mapping, load_params  # noqa: E402
 from lla_tasks.errors import BadClipError  # noqa: E402
 from lla_tasks.io import clip_store  # noqa: E402
 from lla_tasks.io.atomic import remove_stale_temporaries  # noqa: E402
 from lla_tasks.io.sources import SourceItem  # noqa: E402
+from lla_tasks.render.config import RenderConfig  # noqa: E402
 from lla_tasks.retarget.config import RetargetConfig  # noqa: E402
 from lla_tasks.stages import ingest as ingest_stage  # noqa: E402
 from lla_tasks.stages import retarget as retarget_stage  # noqa: E402
 from lla_tasks.stages.runner import ClipOutcome, quarantine_row  # noqa: E402
 
 RUNNERS = ("local", "process", "dask", "ray")
-ALL_STAGES = ("ingest", "retarget")
+ALL_STAGES = ("ingest", "retarget", "render", "annotate")
 
 
 def retry_on_io(task_: Any, task_run: Any, state: Any) -> bool:
@@ -155,6 +159,43 @@ def retarget_flow(cfg: RetargetConfig) -> dict:
     return summary
 
 
+@task(retries=2, retry_delay_seconds=1, retry_condition_fn=retry_on_io,
+      task_run_name="render-{rec.clip_id}")
+def render_clip(rec: clip_store.ClipRecord, cfg: RenderConfig) -> dict:
+    """Render one clip's videos and frame grid.
+
+    Not result-cached: its products are files (mp4, PNG) that must exist after every run;
+    ``dvc repro`` is what skips an unchanged render stage.
+    """
+    from lla_tasks.stages import render as render_stage
+
+    return _guarded(lambda: render_stage.render_clip(cfg, rec.clip_id), rec.clip_id, rec.path)
+
+
+def render_flow(cfg: RenderConfig) -> dict:
+    """Stage ``render`` as a task map over the clip table (inside the pipeline flow)."""
+    from lla_tasks.stages import render as render_stage
+
+    t0 = time.perf_counter()
+    out_dir = Path(cfg.out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    remove_stale_temporaries(out_dir)
+    (out_dir / render_stage.INDEX_NAME).unlink(missing_ok=True)
+    records = render_stage.discover(cfg)
+    futures = render_clip.map(records, unmapped(cfg))
+    rows, bad = _collect(list(futures), [(r.clip_id, r.path) for r in records])
+    return render_stage.finalize(cfg, ClipOutcome(rows, bad), time.perf_counter() - t0)
+
+
+@task(retries=2, retry_delay_seconds=1, retry_condition_fn=retry_on_io)
+def annotate_task(cfg: AnnotateConfig) -> dict:
+    """Stage ``annotate`` as one task: the backend (a VLM) stays loaded in one process, and
+    its content-hash cache makes a rerun call no backend."""
+    from lla_tasks.stages import annotate as annotate_stage
+
+    return annotate_stage.run(cfg)
+
+
 @flow(name="humanoid-lla")
 def pipeline(params_path: str = "params.yaml", overrides: tuple[str, ...] = (),
              stages: tuple[str, ...] = ALL_STAGES) -> dict:
@@ -167,6 +208,12 @@ def pipeline(params_path: str = "params.yaml", overrides: tuple[str, ...] = (),
     if "retarget" in stages:
         rcfg = from_mapping(RetargetConfig, params.get("retarget", {}), "retarget")
         reports["retarget"] = retarget_flow(rcfg)
+    if "render" in stages:
+        reports["render"] = render_flow(
+            from_mapping(RenderConfig, params.get("render", {}), "render"))
+    if "annotate" in stages:
+        reports["annotate"] = annotate_task(
+            from_mapping(AnnotateConfig, params.get("annotate", {}), "annotate"))
     return {k: {kk: vv for kk, vv in v.items() if not isinstance(vv, list)}
             for k, v in reports.items()}
 

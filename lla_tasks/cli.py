@@ -15,6 +15,7 @@ import argparse
 import importlib
 import json
 import logging
+import os
 import sys
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -56,12 +57,20 @@ STAGES: dict[str, StageEntry] = {
     "retarget": StageEntry("retarget", "lla_tasks.retarget.config:RetargetConfig",
                            "lla_tasks.stages.retarget:run",
                            "human clips -> robot qpos (50 Hz) + features (20 fps), mink IK"),
+    "render": StageEntry("render", "lla_tasks.render.config:RenderConfig",
+                         "lla_tasks.stages.render:run",
+                         "human + retargeted robot -> mp4 + frame grid (MuJoCo, CPU EGL)"),
+    "annotate": StageEntry("annotate", "lla_tasks.annotate.config:AnnotateConfig",
+                           "lla_tasks.stages.annotate:run",
+                           "captions -> atomic/compositional + motion CoT "
+                           "(kinematic | transformers | openai)"),
 }
 
 #: ``lla bench <name>``: a function taking the parsed arguments and returning a JSON dict.
 BENCHES: dict[str, str] = {
     "ingest": "lla_tasks.bench:bench_ingest",
     "retarget": "lla_tasks.bench:bench_retarget",
+    "render": "lla_tasks.render.bench:bench_render_cli",
 }
 
 
@@ -131,6 +140,8 @@ def _plot_retarget(args: argparse.Namespace) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
+    # MuJoCo picks its GL backend at first import; off-screen rendering needs EGL.
+    os.environ.setdefault("MUJOCO_GL", "egl")
     args = build_parser().parse_args(argv)
     logging.basicConfig(level=logging.DEBUG if args.verbose else logging.INFO,
                         format="%(levelname)s %(name)s: %(message)s")

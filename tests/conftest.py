@@ -11,6 +11,9 @@ from pathlib import Path
 
 import pytest
 
+# MuJoCo picks its GL backend at first import: software EGL for off-screen rendering.
+os.environ.setdefault("MUJOCO_GL", "egl")
+
 REPO_ROOT = Path(__file__).resolve().parents[1]
 FIXTURES = Path(__file__).resolve().parent / "fixtures"
 
