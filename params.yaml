@@ -144,3 +144,53 @@ annotate:
     max_tokens: 512
     temperature: 0.0
     retries: 2
+
+sft:
+  ingest_dir: data/ingest
+  tokens_dir: data/tokens
+  annotate_dir: data/annotate
+  tokenizer_model_dir: models/tokenizer
+  out_dir: models/lla-sft
+  reports_dir: reports
+  base_model: ""            # "" = the default small Qwen3 built from `model`; else a local HF checkpoint dir
+  model: {architecture: qwen3, hidden_size: 96, num_layers: 3, num_heads: 4, num_kv_heads: 2,
+          intermediate_size: 288, max_positions: 640, bpe_vocab_size: 600, rope_theta: 10000.0}
+  prompt_template: "Generate a humanoid motion for the instruction: {caption}"
+  chat_template: true
+  use_cot: true             # false = the "w/o CoT" ablation
+  max_prompt_tokens: 96
+  max_response_tokens: 448
+  lr: 0.002                 # ~2e-5 for a pretrained Qwen
+  weight_decay: 0.01
+  warmup_steps: 50
+  steps: 800
+  batch_size: 16
+  grad_clip: 1.0
+  motion_input_noise: 0.1   # our addition: 10% of input motion tokens replaced; 0 = plain SFT
+  eval_every: 100
+  checkpoint_every: 200
+  seed: 0
+  device: auto
+  threads: 1                # one thread is ~5x faster than two on a loaded 2-core machine
+  constrained: true
+  generation: {temperature: 0.7, top_p: 0.95, max_new_tokens: 448, min_motion_steps: 2,
+               max_motion_steps: 60, max_cot_tokens: 200}
+  eval_max_prompts: 0
+  eval_samples: 3
+
+command:                    # lla command "<text>"
+  model_dir: models/lla-sft/model
+  tokenizer_model_dir: models/tokenizer
+  student_dir: models/student
+  teacher_dir: models/teacher
+  out_root: outputs/command
+  robot: unitree_g1
+  samples: 1
+  seed: 0
+  constrained: true
+  device: auto
+  width: 480
+  height: 360
+  video_fps: 25.0
+  fall_height_fraction: 0.5
+  menagerie_root: null      # null = MENAGERIE_ROOT

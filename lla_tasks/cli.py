@@ -64,6 +64,8 @@ STAGES: dict[str, StageEntry] = {
                            "lla_tasks.stages.annotate:run",
                            "captions -> atomic/compositional + motion CoT "
                            "(kinematic | transformers | openai)"),
+    "sft": StageEntry("sft", "lla_tasks.lla.config:SftConfig", "lla_tasks.stages.sft:run",
+                      "captions + CoT + human tokens -> SFT language-action model"),
 }
 
 #: ``lla bench <name>``: a function taking the parsed arguments and returning a JSON dict.
@@ -103,6 +105,10 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--data", default=None, help="input data path (stage-specific default)")
     bench.add_argument("--robot", default="unitree_g1", help="robot for robot stages")
     _add_common(bench)
+    cmd = sub.add_parser("command", help='"<text>" -> CoT + motion tokens -> MuJoCo rollout '
+                         "(MCAP + mp4 + verdict.json)")
+    _load("lla_tasks.lla.command_args:add_command_arguments")(cmd)
+    _add_common(cmd)
     plot = sub.add_parser("plot-retarget", help="plot one retargeted frame beside the human")
     plot.add_argument("clip", help="clip id in the ingest table, e.g. bvh_131_01")
     plot.add_argument("--robot", default="unitree_g1", help="robot name (default: %(default)s)")
@@ -149,6 +155,11 @@ def main(argv: list[str] | None = None) -> int:
         if args.command == "bench":
             print(json.dumps(_run_bench(args), indent=2, sort_keys=True))
             return 0
+        if args.command == "command":
+            params = load_params(args.params, args.overrides)
+            cmd_cfg = from_mapping(_load("lla_tasks.lla.config:CommandConfig"),
+                                   params.get("command", {}), "command")
+            return _load("lla_tasks.lla.command:main_command")(args, cmd_cfg)
         if args.command == "plot-retarget":
             print(_plot_retarget(args))
             return 0
