@@ -66,6 +66,12 @@ STAGES: dict[str, StageEntry] = {
                            "(kinematic | transformers | openai)"),
     "sft": StageEntry("sft", "lla_tasks.lla.config:SftConfig", "lla_tasks.stages.sft:run",
                       "captions + CoT + human tokens -> SFT language-action model"),
+    "evaluator": StageEntry("evaluator", "lla_tasks.evaluate.config:EvaluatorConfig",
+                            "lla_tasks.stages.evaluator:run",
+                            "train the motion/text evaluator -> models/evaluator"),
+    "evaluate": StageEntry("evaluate", "lla_tasks.evaluate.config:EvaluateConfig",
+                           "lla_tasks.stages.evaluate:run",
+                           "paper metrics + Table 1/2 -> reports/metrics.json, results.md"),
 }
 
 #: ``lla bench <name>``: a function taking the parsed arguments and returning a JSON dict.
@@ -109,6 +115,10 @@ def build_parser() -> argparse.ArgumentParser:
                          "(MCAP + mp4 + verdict.json)")
     _load("lla_tasks.lla.command_args:add_command_arguments")(cmd)
     _add_common(cmd)
+    produce = sub.add_parser("evaluate-produce",
+                             help="run one evaluation row's model on the evaluation prompts")
+    produce.add_argument("row", help="row key, e.g. lla_sft or decode_track")
+    _add_common(produce)
     plot = sub.add_parser("plot-retarget", help="plot one retargeted frame beside the human")
     plot.add_argument("clip", help="clip id in the ingest table, e.g. bvh_131_01")
     plot.add_argument("--robot", default="unitree_g1", help="robot name (default: %(default)s)")
@@ -160,6 +170,11 @@ def main(argv: list[str] | None = None) -> int:
             cmd_cfg = from_mapping(_load("lla_tasks.lla.config:CommandConfig"),
                                    params.get("command", {}), "command")
             return _load("lla_tasks.lla.command:main_command")(args, cmd_cfg)
+        if args.command == "evaluate-produce":
+            cfg = stage_config("evaluate", args.params, args.overrides)
+            result = _load("lla_tasks.stages.evaluate:produce")(cfg, args.row)
+            print(json.dumps(result, indent=2, sort_keys=True, default=str))
+            return 0
         if args.command == "plot-retarget":
             print(_plot_retarget(args))
             return 0
