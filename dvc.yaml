@@ -73,3 +73,54 @@ stages:
       - data/annotate/cache:
           persist: true
           cache: false
+
+  tokenizer:
+    cmd: lla tokenizer
+    deps:
+      - data/ingest
+      - data/retarget
+      - lla_tasks/stages/tokenizer.py
+      - lla_tasks/tokenizer
+    params:
+      - tokenizer
+    outs:
+      - models/tokenizer
+      - data/tokens
+      - reports/tokenizer.md:
+          cache: false
+      - reports/tokenizer_loss.png:
+          cache: false
+      - reports/tokenizer_usage.png:
+          cache: false
+    metrics:
+      - reports/tokenizer.json:
+          cache: false
+
+  sft:
+    cmd: lla sft
+    deps:
+      - data/ingest/clips.parquet
+      - data/tokens
+      - data/annotate/annotations.parquet
+      - models/tokenizer
+      - lla_tasks/stages/sft.py
+      - lla_tasks/lla/config.py
+      - lla_tasks/lla/vocab.py
+      - lla_tasks/lla/base_model.py
+      - lla_tasks/lla/data.py
+      - lla_tasks/lla/train.py
+      - lla_tasks/lla/response.py
+      - lla_tasks/lla/constrained.py
+      - lla_tasks/lla/generate.py
+      - lla_tasks/tokenizer/tokens.py
+    params:
+      - sft
+    outs:
+      - models/lla-sft
+      - reports/sft_loss.csv:
+          cache: false
+      - reports/sft_loss.png:
+          cache: false
+    metrics:
+      - reports/sft.json:
+          cache: false

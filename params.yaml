@@ -231,3 +231,49 @@ evaluate:
   device: cpu
   produce: {tokenizer_dir: models/tokenizer, teacher_dir: models/teacher,
             student_dir: models/student, samples: 1, seed: 0, constrained: true, device: cpu}
+
+tokenizer:                  # dual-branch VQ-VAE, implicit partitioning (N sub-codebooks of K codes)
+  ingest_dir: data/ingest
+  retarget_dir: data/retarget
+  filter_dir: data/filter   # executable subset when present; else every retargeted clip is paired
+  robot: unitree_g1
+  model_dir: models/tokenizer
+  tokens_dir: data/tokens
+  reports_dir: reports
+  num_codebooks: 2
+  codebook_size: 128
+  code_dim: 32
+  width: 64
+  depth: 2
+  dilation_growth: 3
+  downsample: 4             # 20 fps -> one token position per 0.2 s
+  window: 64
+  batch_size: 32
+  steps: 800
+  lr: 0.001
+  warmup_steps: 50
+  lr_decay_start: 0.6
+  alpha: 0.02               # commitment (T2M-GPT)
+  beta: 1.0                 # cross-embodiment reconstruction
+  align_weight: 0.0
+  position_weight: 0.5
+  root_weight: 0.5
+  ema_decay: 0.99
+  dead_code_ratio: 0.1
+  kmeans_init: true
+  kmeans_iters: 10
+  rotation_trick: false
+  source_balance: 0.5
+  mirror_prob: 0.5
+  std_floor: 0.001
+  partitioned: true         # false = one codebook of equal bits (ablation)
+  single_codebook_size: 0
+  cross_loss: true          # false = ablation without the cross loss
+  seed: 0
+  device: auto
+  threads: 1                # one thread is much faster than two on a busy 2-core machine
+  log_every: 50
+  ckpt_every: 400
+  resume: true
+  heldout_splits: [val, test]
+  eval_sources: [bvh, deepmimic, amass]

@@ -49,7 +49,12 @@ from lla_tasks.stages import retarget as retarget_stage  # noqa: E402
 from lla_tasks.stages.runner import ClipOutcome, quarantine_row  # noqa: E402
 
 RUNNERS = ("local", "process", "dask", "ray")
-ALL_STAGES = ("ingest", "retarget", "render", "annotate")
+ALL_STAGES = ("ingest", "retarget", "render", "annotate", "tokenizer", "sft")
+#: Training stages: one task each calling the stage's ``run`` (config block, run reference).
+TRAINING_STAGES = {
+    "tokenizer": ("lla_tasks.tokenizer.config:TokenizerConfig", "lla_tasks.stages.tokenizer:run"),
+    "sft": ("lla_tasks.lla.config:SftConfig", "lla_tasks.stages.sft:run"),
+}
 
 
 def retry_on_io(task_: Any, task_run: Any, state: Any) -> bool:
@@ -196,6 +201,21 @@ def annotate_task(cfg: AnnotateConfig) -> dict:
     return annotate_stage.run(cfg)
 
 
+@task(retries=1, retry_delay_seconds=5, retry_condition_fn=retry_on_io,
+      task_run_name="train-{stage}")
+def training_task(stage: str, block: dict) -> dict:
+    """A training stage as one task (its own checkpoints make a retry resume, not restart)."""
+    import importlib
+
+    def load(ref: str) -> Any:
+        module, attr = ref.split(":")
+        return getattr(importlib.import_module(module), attr)
+
+    config_ref, run_ref = TRAINING_STAGES[stage]
+    report = load(run_ref)(from_mapping(load(config_ref), block, stage))
+    return {k: v for k, v in report.items() if not isinstance(v, (list, dict))}
+
+
 @flow(name="humanoid-lla")
 def pipeline(params_path: str = "params.yaml", overrides: tuple[str, ...] = (),
              stages: tuple[str, ...] = ALL_STAGES) -> dict:
@@ -214,6 +234,9 @@ def pipeline(params_path: str = "params.yaml", overrides: tuple[str, ...] = (),
     if "annotate" in stages:
         reports["annotate"] = annotate_task(
             from_mapping(AnnotateConfig, params.get("annotate", {}), "annotate"))
+    for stage in TRAINING_STAGES:
+        if stage in stages:
+            reports[stage] = training_task(stage, params.get(stage, {}))
     return {k: {kk: vv for kk, vv in v.items() if not isinstance(vv, list)}
             for k, v in reports.items()}
 

@@ -64,6 +64,12 @@ STAGES: dict[str, StageEntry] = {
                            "lla_tasks.stages.annotate:run",
                            "captions -> atomic/compositional + motion CoT "
                            "(kinematic | transformers | openai)"),
+    "tokenizer": StageEntry("tokenizer", "lla_tasks.tokenizer.config:TokenizerConfig",
+                            "lla_tasks.stages.tokenizer:run",
+                            "human + robot features -> unified motion tokens (dual VQ-VAE)"),
+    "tokenizer-ablations": StageEntry("tokenizer", "lla_tasks.tokenizer.config:TokenizerConfig",
+                                      "lla_tasks.stages.tokenizer:run_ablations",
+                                      "tokenizer ablations: one codebook, no cross loss"),
     "sft": StageEntry("sft", "lla_tasks.lla.config:SftConfig", "lla_tasks.stages.sft:run",
                       "captions + CoT + human tokens -> SFT language-action model"),
     "evaluator": StageEntry("evaluator", "lla_tasks.evaluate.config:EvaluatorConfig",
@@ -79,6 +85,7 @@ BENCHES: dict[str, str] = {
     "ingest": "lla_tasks.bench:bench_ingest",
     "retarget": "lla_tasks.bench:bench_retarget",
     "render": "lla_tasks.render.bench:bench_render_cli",
+    "tokenizer": "lla_tasks.tokenizer.bench:bench_tokenizer_cli",
 }
 
 

@@ -21,6 +21,17 @@ from .conftest import REPO_ROOT, shared_root
 #: Parameter overrides that make every stage small enough for the test suite.
 SMOKE = {
     ("ingest", "synthetic", "num_clips"): 6,
+    ("retarget", "robots"): ["unitree_g1"],
+    ("render", "max_clips"): 2,
+    ("tokenizer", "steps"): 12,
+    ("tokenizer", "batch_size"): 8,
+    ("tokenizer", "kmeans_init"): False,
+    ("sft", "steps"): 8,
+    ("sft", "eval_every"): 4,
+    ("sft", "checkpoint_every"): 4,
+    ("sft", "eval_max_prompts"): 2,
+    ("sft", "eval_samples"): 1,
+    ("sft", "generation", "max_new_tokens"): 64,
 }
 
 
