@@ -38,6 +38,31 @@ stages:
       - reports/retarget.md:
           cache: false
 
+  teacher:
+    cmd: lla teacher
+    deps:
+      - data/retarget
+      - lla_tasks/stages/teacher.py
+      - lla_tasks/sim
+      - lla_tasks/robots
+    params:
+      - teacher
+    outs:
+      - models/teacher
+
+  filter:
+    cmd: lla filter
+    deps:
+      - data/retarget
+      - models/teacher
+      - lla_tasks/stages/filter.py
+      - lla_tasks/sim
+      - lla_tasks/robots
+    params:
+      - filter
+    outs:
+      - data/filter
+
   render:
     cmd: lla render
     deps:
@@ -79,6 +104,7 @@ stages:
     deps:
       - data/ingest
       - data/retarget
+      - data/filter
       - lla_tasks/stages/tokenizer.py
       - lla_tasks/tokenizer
     params:

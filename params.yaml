@@ -277,3 +277,102 @@ tokenizer:                  # dual-branch VQ-VAE, implicit partitioning (N sub-c
   resume: true
   heldout_splits: [val, test]
   eval_sources: [bvh, deepmimic, amass]
+
+# Physics: tracking environment (sim), PPO teacher, executability filter
+teacher:
+  robot: unitree_g1
+  retarget_dir: data/retarget
+  out_dir: models/teacher
+  clips: []
+  max_clips: 0
+  sim:
+    robot: unitree_g1
+    physics_dt: 0.005
+    decimation: 4
+    integrator: implicitfast
+    solver_iterations: 10
+    ls_iterations: 20
+    pd: {natural_frequency_hz: 10.0, damping_ratio: 2.0, action_scale_factor: 0.25}
+    rewards: {anchor_pos_weight: 0.5, anchor_pos_sigma: 0.3, anchor_ori_weight: 0.5, anchor_ori_sigma: 0.4,
+      body_pos_weight: 1.0, body_pos_sigma: 0.3, body_ori_weight: 1.0, body_ori_sigma: 0.4, body_lin_vel_weight: 1.0,
+      body_lin_vel_sigma: 1.0, body_ang_vel_weight: 1.0, body_ang_vel_sigma: 3.14, joint_pos_weight: 0.5,
+      joint_pos_sigma: 0.5, action_rate_weight: -0.1, joint_limit_weight: -10.0, soft_limit_factor: 0.9,
+      undesired_contact_weight: -0.1, termination_weight: -10.0, only_positive: true}
+    terminations: {anchor_height: 0.25, anchor_orientation: 0.8, end_effector_height: 0.25, ground_contact: true}
+    reset: {random_start: true, joint_noise: 0.05, root_pos_noise: 0.02, max_episode_seconds: 10.0}
+    randomization:
+      enabled: true
+      friction_range: [0.3, 1.6]
+      mass_scale_range: [0.9, 1.1]
+      com_offset: 0.03
+      push_interval_s: [1.0, 3.0]
+      push_lin_vel: 0.5
+      push_ang_vel: 0.5
+  ppo:
+    learning_rate: 0.001
+    schedule: adaptive
+    desired_kl: 0.01
+    clip_param: 0.2
+    entropy_coef: 0.005
+    value_loss_coef: 1.0
+    num_learning_epochs: 5
+    num_mini_batches: 4
+    gamma: 0.99
+    lam: 0.95
+    max_grad_norm: 1.0
+    actor_hidden: [512, 256, 128]
+    critic_hidden: [512, 256, 128]
+    activation: elu
+    init_std: 0.3
+    obs_normalization: true
+  sampling: {enabled: true, bin_seconds: 1.0, uniform_ratio: 0.1, ema_decay: 0.9}
+  num_envs: 64
+  workers: 1
+  num_steps_per_env: 24
+  iterations: 150
+  max_minutes: 0.0
+  save_interval: 25
+  resume: true
+  device: cpu
+  torch_threads: 1
+  seed: 0
+  eval_threshold_mm: 100.0
+  eval_episodes: 16
+  warm_start_steps: 50
+  warm_start_epochs: 30
+filter:
+  robot: unitree_g1
+  retarget_dir: data/retarget
+  teacher_dir: models/teacher
+  ingest_dir: data/ingest
+  out_dir: data/filter
+  mpjpe_threshold_mm: 100.0
+  controller: teacher
+  sim:
+    robot: unitree_g1
+    physics_dt: 0.005
+    decimation: 4
+    integrator: implicitfast
+    solver_iterations: 10
+    ls_iterations: 20
+    pd: {natural_frequency_hz: 10.0, damping_ratio: 2.0, action_scale_factor: 0.25}
+    rewards: {anchor_pos_weight: 0.5, anchor_pos_sigma: 0.3, anchor_ori_weight: 0.5, anchor_ori_sigma: 0.4,
+      body_pos_weight: 1.0, body_pos_sigma: 0.3, body_ori_weight: 1.0, body_ori_sigma: 0.4, body_lin_vel_weight: 1.0,
+      body_lin_vel_sigma: 1.0, body_ang_vel_weight: 1.0, body_ang_vel_sigma: 3.14, joint_pos_weight: 0.5,
+      joint_pos_sigma: 0.5, action_rate_weight: -0.1, joint_limit_weight: -10.0, soft_limit_factor: 0.9,
+      undesired_contact_weight: -0.1, termination_weight: -10.0, only_positive: true}
+    terminations: {anchor_height: 0.25, anchor_orientation: 0.8, end_effector_height: 0.25, ground_contact: true}
+    reset: {random_start: true, joint_noise: 0.05, root_pos_noise: 0.02, max_episode_seconds: 10.0}
+    randomization:
+      enabled: true
+      friction_range: [0.3, 1.6]
+      mass_scale_range: [0.9, 1.1]
+      com_offset: 0.03
+      push_interval_s: [1.0, 3.0]
+      push_lin_vel: 0.5
+      push_ang_vel: 0.5
+  batch_size: 16
+  workers: 1
+  log_rollouts: 2
+  seed: 0
+

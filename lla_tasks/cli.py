@@ -57,6 +57,12 @@ STAGES: dict[str, StageEntry] = {
     "retarget": StageEntry("retarget", "lla_tasks.retarget.config:RetargetConfig",
                            "lla_tasks.stages.retarget:run",
                            "human clips -> robot qpos (50 Hz) + features (20 fps), mink IK"),
+    "teacher": StageEntry("teacher", "lla_tasks.sim.config:TeacherConfig",
+                          "lla_tasks.stages.teacher:run",
+                          "retargeted clips -> PPO tracking teacher (rsl-rl, MuJoCo)"),
+    "filter": StageEntry("filter", "lla_tasks.sim.config:FilterConfig",
+                         "lla_tasks.stages.filter:run",
+                         "teacher rollouts of every clip -> executable subset + retention"),
     "render": StageEntry("render", "lla_tasks.render.config:RenderConfig",
                          "lla_tasks.stages.render:run",
                          "human + retargeted robot -> mp4 + frame grid (MuJoCo, CPU EGL)"),
@@ -86,6 +92,7 @@ BENCHES: dict[str, str] = {
     "retarget": "lla_tasks.bench:bench_retarget",
     "render": "lla_tasks.render.bench:bench_render_cli",
     "tokenizer": "lla_tasks.tokenizer.bench:bench_tokenizer_cli",
+    "sim": "lla_tasks.sim.bench:bench_sim_from_args",
 }
 
 
@@ -122,6 +129,11 @@ def build_parser() -> argparse.ArgumentParser:
                          "(MCAP + mp4 + verdict.json)")
     _load("lla_tasks.lla.command_args:add_command_arguments")(cmd)
     _add_common(cmd)
+    insp = sub.add_parser("inspect", help="summarise an MCAP rollout log (and export an mp4)")
+    insp.add_argument("mcap", help="rollout .mcap file")
+    insp.add_argument("--mp4", default=None, help="also export the rollout as this mp4")
+    insp.add_argument("--json", action="store_true", help="print the summary as JSON")
+    insp.add_argument("-v", "--verbose", action="store_true", help="debug logging")
     produce = sub.add_parser("evaluate-produce",
                              help="run one evaluation row's model on the evaluation prompts")
     produce.add_argument("row", help="row key, e.g. lla_sft or decode_track")
@@ -177,6 +189,15 @@ def main(argv: list[str] | None = None) -> int:
             cmd_cfg = from_mapping(_load("lla_tasks.lla.config:CommandConfig"),
                                    params.get("command", {}), "command")
             return _load("lla_tasks.lla.command:main_command")(args, cmd_cfg)
+        if args.command == "inspect":
+            summary = _load("lla_tasks.sim.inspect:summarize_mcap")(args.mcap)
+            if args.json:
+                print(json.dumps(summary, indent=2, sort_keys=True, default=str))
+            else:
+                print(_load("lla_tasks.sim.inspect:format_summary")(summary))
+            if args.mp4:
+                print(_load("lla_tasks.sim.inspect:export_mp4")(args.mcap, args.mp4))
+            return 0
         if args.command == "evaluate-produce":
             cfg = stage_config("evaluate", args.params, args.overrides)
             result = _load("lla_tasks.stages.evaluate:produce")(cfg, args.row)

@@ -158,7 +158,7 @@ def test_executable_filter_limits_pairs(dataset: Path, tmp_path: Path) -> None:
     cfg = tiny_cfg(dataset, "filter", filter_dir=str(tmp_path))
     ids = [r.clip_id for r in read_clip_table(dataset / "ingest")]
     (tmp_path / "unitree_g1").mkdir()
-    pq.write_table(pa.table({"clip_id": ids, "success": [i == 0 for i in range(len(ids))]}),
+    pq.write_table(pa.table({"clip_id": ids, "executable": [i == 0 for i in range(len(ids))]}),
                    tmp_path / "unitree_g1" / "executable.parquet")
     data = load_data(cfg)
     assert data.pairing == "filter" and [c.clip_id for c in data.clips if c.paired] == ids[:1]

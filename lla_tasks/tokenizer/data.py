@@ -5,7 +5,9 @@ stage's ``T - 1`` rows) and, when paired, robot canonical features ``(T, D_r)`` 
 clip (the retarget stage's 20 fps rows); the two are cropped to their common length.
 
 Paired clips: every clip with robot features, restricted to the executable ones
-(``success`` true) when ``<filter_dir>/<robot>/executable.parquet`` exists.
+(``executable`` true) when ``<filter_dir>/<robot>/executable.parquet`` exists and keeps at
+least one clip (a filter that kept none — e.g. an untrained smoke teacher — is logged and
+ignored rather than leaving the robot branch without data).
 
 Mirroring is a signed permutation of the feature vector, ``mirror(x) = x[..., perm] * sign``:
 
@@ -262,8 +264,12 @@ def _executable(cfg: TokenizerConfig) -> set[str] | None:
         return None
     import pyarrow.parquet as pq
 
-    rows = pq.read_table(path, columns=["clip_id", "success"]).to_pylist()
-    return {r["clip_id"] for r in rows if r["success"]}
+    rows = pq.read_table(path, columns=["clip_id", "executable"]).to_pylist()
+    keep = {r["clip_id"] for r in rows if r["executable"]}
+    if not keep:
+        log.warning("%s keeps no clip; pairing every retargeted clip instead", path)
+        return None
+    return keep
 
 
 def load_data(cfg: TokenizerConfig) -> TokenizerData:
