@@ -3,12 +3,16 @@
 Conventions (MuJoCo's): quaternions are ``(..., 4)`` arrays ordered ``w, x, y, z``, unit
 norm, active rotations; ``quat_rotate(q, v)`` maps a vector from the body frame to the world
 frame, ``quat_rotate_inv`` the other way. World is Z-up. Every function broadcasts over the
-leading axes.
+leading axes. The Hamilton product and the conjugate are the project's one implementation
+in :mod:`lla_tasks.motion.rotations` (same convention), re-exported here.
 """
 
 from __future__ import annotations
 
 import numpy as np
+
+from lla_tasks.motion.rotations import quat_conjugate as quat_conj
+from lla_tasks.motion.rotations import quat_mul
 
 __all__ = [
     "cross",
@@ -32,26 +36,6 @@ def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
     b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
     return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=-1)
-
-
-def quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Hamilton product ``a ⊗ b`` (apply ``b`` first, then ``a``); shapes ``(..., 4)``."""
-    aw, ax, ay, az = a[..., 0], a[..., 1], a[..., 2], a[..., 3]
-    bw, bx, by, bz = b[..., 0], b[..., 1], b[..., 2], b[..., 3]
-    return np.stack(
-        [
-            aw * bw - ax * bx - ay * by - az * bz,
-            aw * bx + ax * bw + ay * bz - az * by,
-            aw * by - ax * bz + ay * bw + az * bx,
-            aw * bz + ax * by - ay * bx + az * bw,
-        ],
-        axis=-1,
-    )
-
-
-def quat_conj(q: np.ndarray) -> np.ndarray:
-    """Conjugate (the inverse of a unit quaternion); shape ``(..., 4)``."""
-    return q * np.array([1.0, -1.0, -1.0, -1.0])
 
 
 def quat_rotate(q: np.ndarray, v: np.ndarray) -> np.ndarray:
