@@ -86,9 +86,13 @@ def test_randomization_resamples_friction_and_mass(sim, refs) -> None:
     cfg = SimConfig()
     env = TrackingEnv(sim, cfg, refs, 2, seed=0)
     env.reset()
-    f = [m.geom_friction[0, 0] for m in env.models]
+    f = env.geom_friction[:, 0]
     assert f[0] != f[1] and all(0.3 <= x <= 1.6 for x in f)
-    assert not np.allclose(env.models[0].body_mass, sim.model.body_mass)
+    assert not np.allclose(env.body_mass[0], sim.model.body_mass)
+    assert not np.allclose(env.body_mass[0], env.body_mass[1])
+    env.step(np.zeros((2, env.num_actions)))  # the last environment stepped owns the model
+    assert env.models[1].geom_friction[0, 0] == pytest.approx(f[1])
+    np.testing.assert_allclose(env.models[1].body_mass, env.body_mass[1])
     assert sim.model.geom_friction[0, 0] == pytest.approx(1.0)  # the shared model is untouched
 
 

@@ -110,8 +110,12 @@ def _check_range(name: str, lo_hi: tuple[float, float]) -> None:
 class PDConfig:
     """The PD recipe: gains from a natural frequency and damping ratio per joint armature."""
 
-    natural_frequency_hz: float = 10.0
-    """Closed-loop natural frequency f (Hz); ω = 2πf, ``Kp = J ω²``."""
+    natural_frequency_hz: float = 20.0
+    """Closed-loop natural frequency f (Hz); ω = 2πf, ``Kp = J ω²``. BeyondMimic uses 10 Hz
+    with 4096 GPU environments; 20 Hz (4× the stiffness, still torque-limited by each motor's
+    effort limit) was measured to learn faster on the CPU budget: open-loop replay of DeepMimic
+    punch survives 35 instead of 30 steps and PPO's first-iteration failure rate is 0.28
+    instead of 0.55 (with the action scale, hence the exploration noise in radians, 4× smaller)."""
     damping_ratio: float = 2.0
     """Damping ratio ζ; ``Kd = 2 ζ J ω`` (over-damped, as BeyondMimic)."""
     action_scale_factor: float = 0.25
@@ -278,6 +282,11 @@ class SimConfig:
     """Constraint solver iterations (mjlab's G1 setting)."""
     ls_iterations: int = 20
     """Line-search iterations of the solver."""
+    self_collisions: bool = False
+    """Robot–robot contacts. Off by default: retargeted human motion often interpenetrates
+    (crossed legs, a hand at the hip) and the contact impulses then throw the robot off its
+    feet at the first step; robot–floor contacts are always on (mjlab's
+    ``FULL_COLLISION_WITHOUT_SELF``)."""
     pd: PDConfig = field(default_factory=PDConfig)
     """PD gains recipe."""
     rewards: RewardConfig = field(default_factory=RewardConfig)
@@ -313,16 +322,21 @@ class SimConfig:
 class PPOConfig:
     """rsl-rl PPO and model settings (BeyondMimic's, networks sized by ``actor_hidden``)."""
 
-    learning_rate: float = 1.0e-3
+    learning_rate: float = 3.0e-4
     """Adam learning rate (start value under the adaptive schedule)."""
-    schedule: Literal["adaptive", "fixed"] = "adaptive"
-    """Adaptive: the learning rate follows the KL to ``desired_kl``."""
+    schedule: Literal["adaptive", "fixed"] = "fixed"
+    """Adaptive: the learning rate follows the KL to ``desired_kl`` (rsl-rl). Fixed by default:
+    the KL is summed over the 29 action dimensions and scales with 1/σ², so with σ = 0.15 a
+    ``desired_kl`` of 0.01 allows mean moves of ~0.004 units per iteration, and rsl-rl drove the
+    rate to its 1e-5 floor at the first update and kept it there (measured)."""
     desired_kl: float = 0.01
     """Target KL of the adaptive schedule."""
     clip_param: float = 0.2
     """PPO ratio clip."""
-    entropy_coef: float = 0.005
-    """Entropy bonus."""
+    entropy_coef: float = 0.001
+    """Entropy bonus. BeyondMimic's 0.005 doubled the action std (0.15 → 0.31) within 540
+    iterations of the CPU-budget run (measured), adding noise the robot cannot balance
+    through; 0.001 keeps exploration from collapsing without inflating it."""
     value_loss_coef: float = 1.0
     """Value loss weight."""
     num_learning_epochs: int = 5
@@ -341,14 +355,17 @@ class PPOConfig:
     """Critic MLP hidden sizes."""
     activation: str = "elu"
     """Hidden activation."""
-    init_std: float = 0.3
+    init_std: float = 0.15
     """Initial action standard deviation (normalised action units). BeyondMimic starts at 1.0
-    from a random actor with 4096 environments; here the actor starts from the PD-replay
-    warm start (``TeacherConfig.warm_start_steps``) and 0.3 (±0.1–0.15 rad of target noise)
-    explores around it without knocking the robot over at once (measured on the CPU budget:
-    1.0 and 0.5 learn slower)."""
+    from a random actor with 4096 environments; here the actor starts from the open-loop
+    replay (``reference_skip``) and a small noise explores around it without knocking the robot
+    over at once (measured on the CPU budget: 1.0 and 0.5 learn slower than 0.3 and 0.15)."""
     obs_normalization: bool = True
     """Running mean/std normalisation of the observations."""
+    reference_skip: bool = True
+    """Actor = MLP + the fixed open-loop replay action ``(q̂_{t+1} − q_nominal) / scale`` read
+    from the goal observation (``lla_tasks.sim.actor``); the action is still the paper's
+    residual around the nominal pose. Off: a plain MLP (then use the warm start)."""
 
     def __post_init__(self) -> None:
         _check_positive(learning_rate=self.learning_rate, desired_kl=self.desired_kl,
@@ -428,12 +445,13 @@ class TeacherConfig:
     eval_episodes: int = 16
     """Randomised evaluation episodes in total at the end (round-robin over the clips), besides
     one deterministic episode per clip; teacher and PD replay alike (0: no evaluation)."""
-    warm_start_steps: int = 50
-    """Before PPO, regress the actor's mean onto the open-loop PD-replay action
-    ``(q̂_{t+1} − q_nominal) / scale`` on this many steps per environment of replay data
-    (0: start from the random initialisation). The action stays the paper's residual around
-    the nominal pose; the regression only gives PPO a policy that already moves the joints
-    along the reference, so that it spends its samples on balance. Skipped on resume."""
+    warm_start_steps: int = 0
+    """For a plain-MLP actor (``ppo.reference_skip: false``): before PPO, regress the actor's
+    mean onto the open-loop PD-replay action ``(q̂_{t+1} − q_nominal) / scale`` on this many
+    steps per environment of replay data (0: start from the random initialisation). The
+    action stays the paper's residual around the nominal pose; the regression only gives PPO
+    a policy that already moves the joints along the reference, so that it spends its samples
+    on balance. Skipped on resume."""
     warm_start_epochs: int = 30
     """Passes over the warm-start data (Adam, lr 1e-3, mini-batches of 256)."""
 

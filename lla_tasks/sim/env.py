@@ -35,7 +35,8 @@ from lla_tasks.sim.reference import ReferenceMotion
 from lla_tasks.sim.rewards import TERM_NAMES, compute_rewards, soft_joint_limits
 from lla_tasks.sim.terminations import check_terminations
 
-__all__ = ["ReferenceLibrary", "StepOutput", "TrackingEnv", "root_relative_error", "TERM_NAMES"]
+__all__ = ["ReferenceLibrary", "StepOutput", "TrackingEnv", "pd_step", "root_relative_error",
+           "TERM_NAMES"]
 
 
 class ReferenceLibrary:
@@ -155,8 +156,17 @@ class TrackingEnv:
                                                                   spawn_key=(env_offset + i,)))
                      for i in range(num_envs)]
         dr = cfg.randomization.enabled
-        self.models = [copy.deepcopy(sim.model) if dr else sim.model for _ in range(num_envs)]
-        self.datas = [mujoco.MjData(m) for m in self.models]
+        # One model for every environment: with randomisation, a private copy whose physical
+        # parameters are swapped to environment i's before each of its steps (a copy per
+        # environment costs ~66 MB each for the G1: 128 environments would take 8 GB).
+        work = copy.deepcopy(sim.model) if dr else sim.model
+        self.models = [work] * num_envs
+        self.datas = [mujoco.MjData(work) for _ in range(num_envs)]
+        base = sim.model
+        self.geom_friction = np.tile(base.geom_friction[:, 0], (num_envs, 1))  # (N, ngeom)
+        self.body_mass = np.tile(base.body_mass, (num_envs, 1))  # (N, nbody) kg
+        self.body_inertia = np.tile(base.body_inertia, (num_envs, 1, 1))  # (N, nbody, 3)
+        self.body_ipos = np.tile(base.body_ipos, (num_envs, 1, 1))  # (N, nbody, 3) m
         self.max_episode_length = int(round(cfg.reset.max_episode_seconds / self.dt))
         self.soft_limits = soft_joint_limits(sim.joint_range, cfg.rewards.soft_limit_factor)
         self.weights = np.full(self.lib.num_bins, 1.0 / self.lib.num_bins)
@@ -257,15 +267,26 @@ class TrackingEnv:
         return int(self.lib.bin_clip[b]), int(rng.integers(self.lib.bin_lo[b], self.lib.bin_hi[b]))
 
     def _randomize(self, i: int) -> None:
-        """Domain randomisation of environment i's model (friction, masses, torso CoM)."""
-        r, base, m, rng = self.cfg.randomization, self.sim.model, self.models[i], self.rngs[i]
-        m.geom_friction[:, 0] = rng.uniform(*r.friction_range)
+        """Domain randomisation of environment i's parameters (friction, masses, torso CoM)."""
+        r, base, rng = self.cfg.randomization, self.sim.model, self.rngs[i]
+        self.geom_friction[i] = rng.uniform(*r.friction_range)
         scale = rng.uniform(*r.mass_scale_range, size=base.nbody - 1)
-        m.body_mass[1:] = base.body_mass[1:] * scale
-        m.body_inertia[1:] = base.body_inertia[1:] * scale[:, None]
+        self.body_mass[i, 1:] = base.body_mass[1:] * scale
+        self.body_inertia[i, 1:] = base.body_inertia[1:] * scale[:, None]
         a = self.sim.tracked_bodies[self.sim.anchor_index]
-        m.body_ipos[a] = base.body_ipos[a] + rng.uniform(-r.com_offset, r.com_offset, 3)
+        self.body_ipos[i] = base.body_ipos
+        self.body_ipos[i, a] = base.body_ipos[a] + rng.uniform(-r.com_offset, r.com_offset, 3)
         self.next_push[i] = int(rng.uniform(*r.push_interval_s) / self.dt)
+
+    def _load_params(self, i: int) -> mujoco.MjModel:
+        """The shared model with environment i's physical parameters in place."""
+        m = self.models[i]
+        if self.cfg.randomization.enabled:
+            m.geom_friction[:, 0] = self.geom_friction[i]
+            m.body_mass[:] = self.body_mass[i]
+            m.body_inertia[:] = self.body_inertia[i]
+            m.body_ipos[:] = self.body_ipos[i]
+        return m
 
     def reset_envs(self, env_ids: Sequence[int] | np.ndarray, clips: Sequence[int] | None = None,
                    frames: Sequence[int] | None = None, noise: bool = True) -> None:
@@ -300,7 +321,7 @@ class TrackingEnv:
 
     def _place(self, i: int, qpos: np.ndarray, qvel: np.ndarray) -> None:
         """Set environment i's state, lifting the root out of any floor penetration."""
-        m, d = self.models[i], self.datas[i]
+        m, d = self._load_params(i), self.datas[i]
         mujoco.mj_resetData(m, d)
         d.qpos[:] = qpos
         d.qvel[:] = qvel
@@ -337,12 +358,7 @@ class TrackingEnv:
             self._apply_pushes()
         nstep = self.sim.decimation
         for i in range(self.num_envs):
-            m, d = self.models[i], self.datas[i]
-            d.ctrl[:] = targets[i]
-            mujoco.mj_step(m, d, nstep=nstep)
-            mujoco.mj_kinematics(m, d)
-            mujoco.mj_comPos(m, d)
-            mujoco.mj_comVel(m, d)
+            pd_step(self._load_params(i), self.datas[i], targets[i], nstep)
             self._read(i)
         self._update_contacts()
 
@@ -382,6 +398,17 @@ class TrackingEnv:
 
     def close(self) -> None:
         """Nothing to release in process (kept for the vectorised interface)."""
+
+
+def pd_step(model: mujoco.MjModel, data: mujoco.MjData, target: np.ndarray,
+            decimation: int) -> None:
+    """One control step: PD targets ``(nj,)`` (rad) into ``ctrl``, ``decimation`` physics
+    steps, then positions, CoM and body velocities (``cvel``) recomputed for the new state."""
+    data.ctrl[:] = target
+    mujoco.mj_step(model, data, nstep=decimation)
+    mujoco.mj_kinematics(model, data)
+    mujoco.mj_comPos(model, data)
+    mujoco.mj_comVel(model, data)
 
 
 def root_relative_error(robot: KinematicState, ref: KinematicState, root: int) -> np.ndarray:

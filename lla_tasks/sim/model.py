@@ -181,6 +181,17 @@ def _add_actuators(spec: mujoco.MjSpec, names: list[str], kp: np.ndarray, kd: np
         act.ctrllimited = mujoco.mjtLimited.mjLIMITED_FALSE
 
 
+def _disable_self_collisions(spec: mujoco.MjSpec) -> None:
+    """Robot geoms collide with the floor only: robot ``contype 2 / conaffinity 1``, floor
+    ``1 / 2`` (MuJoCo pairs two geoms when ``contype_a & conaffinity_b`` or the reverse is
+    non-zero). Visual-only geoms (both 0) stay out of collision."""
+    for g in spec.geoms:
+        if g.name == "floor":
+            g.contype, g.conaffinity = 1, 2
+        elif g.contype or g.conaffinity:
+            g.contype, g.conaffinity = 2, 1
+
+
 def _geom_mask(model: mujoco.MjModel, bodies: list[int]) -> np.ndarray:
     """Geoms attached to ``bodies`` or any of their descendants."""
     keep = np.zeros(model.nbody, dtype=bool)
@@ -217,6 +228,8 @@ def build_sim_model(cfg: SimConfig) -> SimModel:
     effort = np.array([c.effort_limit for _, c in classes])
     kp, kd = pd_gains(armature, cfg.pd.omega, cfg.pd.damping_ratio)
     _add_actuators(spec, names, kp, kd, armature, effort)
+    if not cfg.self_collisions:
+        _disable_self_collisions(spec)
     model = spec.compile()
     jids = [model.joint(n).id for n in names]
     if model.jnt_type[0] != mujoco.mjtJoint.mjJNT_FREE or model.jnt_bodyid[0] != model.body(

@@ -53,6 +53,8 @@ __all__ = [
     "TeacherPolicy",
     "resolve_device",
     "rsl_train_cfg",
+    "actor_class_cfg",
+    "actor_skip_kwargs",
     "latest_checkpoint",
     "load_policy",
     "train_teacher",
@@ -86,10 +88,38 @@ def resolve_device(name: str) -> str:
     return name
 
 
-def rsl_train_cfg(cfg: TeacherConfig) -> dict:
-    """The rsl-rl 5.x train config (``class_name`` entries, ``obs_groups``) of a teacher."""
+def actor_skip_kwargs(sim: Any) -> dict:
+    """``ReferenceSkipMLP`` arguments for a simulation model (``lla_tasks.sim.actor``)."""
+    from lla_tasks.sim.observations import proprioception_dim
+
+    return {"skip_start": proprioception_dim(sim.num_joints),
+            "skip_offset": [float(x) for x in sim.nominal_q],
+            "skip_scale": [float(x) for x in sim.action_scale]}
+
+
+def actor_class_cfg(ppo: dict | Any, skip: dict | None) -> dict:
+    """The actor's rsl-rl ``class_name`` config: a plain MLP, or the reference-skip MLP when
+    ``ppo.reference_skip`` and the skip arguments are given."""
+    get = ppo.get if isinstance(ppo, dict) else (lambda k, d=None: getattr(ppo, k, d))
+    dist = {"class_name": "GaussianDistribution", "init_std": get("init_std"),
+            "std_type": "scalar"}
+    out = {"class_name": "MLPModel", "hidden_dims": list(get("actor_hidden")),
+           "activation": get("activation"), "obs_normalization": get("obs_normalization"),
+           "distribution_cfg": dist}
+    if get("reference_skip", False) and skip:
+        out.update(class_name="lla_tasks.sim.actor:ReferenceSkipMLP", **skip)
+    return out
+
+
+def rsl_train_cfg(cfg: TeacherConfig, skip: dict | None = None) -> dict:
+    """The rsl-rl 5.x train config (``class_name`` entries, ``obs_groups``) of a teacher.
+
+    Args:
+        cfg: Teacher config.
+        skip: :func:`actor_skip_kwargs` of the environment's model (needed when
+            ``cfg.ppo.reference_skip``; without it the actor is a plain MLP).
+    """
     p = cfg.ppo
-    dist = {"class_name": "GaussianDistribution", "init_std": p.init_std, "std_type": "scalar"}
     return {
         "num_steps_per_env": cfg.num_steps_per_env,
         "save_interval": cfg.save_interval,
@@ -101,9 +131,7 @@ def rsl_train_cfg(cfg: TeacherConfig) -> dict:
             "num_mini_batches": p.num_mini_batches, "gamma": p.gamma, "lam": p.lam,
             "max_grad_norm": p.max_grad_norm, "use_clipped_value_loss": True,
         },
-        "actor": {"class_name": "MLPModel", "hidden_dims": list(p.actor_hidden),
-                  "activation": p.activation, "obs_normalization": p.obs_normalization,
-                  "distribution_cfg": dist},
+        "actor": actor_class_cfg(p, skip),
         "critic": {"class_name": "MLPModel", "hidden_dims": list(p.critic_hidden),
                    "activation": p.activation, "obs_normalization": p.obs_normalization},
         "check_for_nan": True,
@@ -293,6 +321,7 @@ def _meta(cfg: TeacherConfig, venv: RslVecEnv, clip_ids: Sequence[str]) -> dict:
     return {"config": to_mapping(cfg), "sim_config": to_mapping(cfg.sim),
             "obs_dims": dict(env.obs_dims), "num_actions": env.num_actions,
             "joint_names": list(env.sim.joint_names), "clip_ids": list(clip_ids),
+            "actor_skip": actor_skip_kwargs(env.sim),
             "obs_groups": {k: list(v) for k, v in OBS_GROUPS.items()}}
 
 
@@ -347,7 +376,8 @@ def _build_runner(venv: RslVecEnv, cfg: TeacherConfig, device: str) -> Any:
     from rsl_rl.runners import OnPolicyRunner
 
     with contextlib.redirect_stdout(io.StringIO()) as captured:  # rsl-rl prints the models
-        runner = OnPolicyRunner(venv, rsl_train_cfg(cfg), log_dir=None, device=device)
+        runner = OnPolicyRunner(venv, rsl_train_cfg(cfg, actor_skip_kwargs(venv.env.sim)),
+                                log_dir=None, device=device)
     log.debug("rsl-rl: %s", captured.getvalue())
     return runner
 
@@ -453,7 +483,7 @@ class TeacherPolicy:
     """
 
     def __init__(self, state: dict, device: str = "cpu") -> None:
-        from rsl_rl.models import MLPModel
+        from rsl_rl.utils import resolve_class
         from tensordict import TensorDict
 
         self.device = device
@@ -462,11 +492,9 @@ class TeacherPolicy:
         self.obs_dim = int(state["obs_dims"]["policy"])
         ppo = state["config"]["ppo"]
         dummy = TensorDict({"policy": torch.zeros(1, self.obs_dim)}, batch_size=[1])
-        dist = {"class_name": "GaussianDistribution", "init_std": ppo["init_std"],
-                "std_type": "scalar"}
-        self.model = MLPModel(dummy, {"actor": ["policy"]}, "actor", int(state["num_actions"]),
-                              hidden_dims=list(ppo["actor_hidden"]), activation=ppo["activation"],
-                              obs_normalization=ppo["obs_normalization"], distribution_cfg=dist)
+        cls, kwargs = resolve_class(actor_class_cfg(ppo, state.get("actor_skip")))
+        self.model = cls(dummy, {"actor": ["policy"]}, "actor", int(state["num_actions"]),
+                         **kwargs)
         self.model.load_state_dict(state["actor_state_dict"])
         self.model.to(device).eval()
 
