@@ -13,6 +13,17 @@ Layout under ``out_dir``::
 
 Both folders are written to a temporary sibling and renamed into place (never partial). A run
 resumes from ``checkpoint/`` when its ``state.json`` carries the same config fingerprint.
+
+Data-parallel (``torchrun``, :mod:`lla_tasks.distributed`): the model is wrapped in DDP; every
+rank builds the same global batch of ``batch_size`` examples (same seeded order, same motion
+noise) and runs its contiguous shard of about ``batch_size / W`` rows (the last, shorter batch
+of an epoch splits near-evenly; the shards need not be equal); the loss is the sum of the
+shard's response-token NLL over the *global* token count (``num_items_in_batch``), so DDP's
+averaged gradient equals one process's gradient on the same batch (up to summation order), and
+the gradient clipping, the optimiser step and the weights stay identical on every rank. The
+logged train loss is the global batch's; held-out losses are summed over ranks' shares of the
+evaluation sets. Rank 0 alone writes ``checkpoint/`` and ``model/``. Not identical: float
+rounding (reduction order, kernels on smaller batches).
 """
 
 from __future__ import annotations
@@ -36,6 +47,7 @@ import torch
 import yaml
 
 from lla_tasks.config import to_mapping
+from lla_tasks.distributed import DistContext, params_digest, wrap_ddp
 from lla_tasks.io.atomic import TMP_PREFIX, atomic_write_json, atomic_write_text
 from lla_tasks.lla.config import SftConfig
 from lla_tasks.lla.data import MotionNoise, collate
@@ -52,6 +64,7 @@ __all__ = [
     "batch_indices",
     "lr_factor",
     "evaluate_loss",
+    "shard_batch",
     "train_sft",
 ]
 
@@ -176,10 +189,27 @@ def lr_factor(step: int, warmup: int, total: int) -> float:
 
 @torch.no_grad()
 def evaluate_loss(model: Any, data: Sequence[Encoded], pad_id: int, device: torch.device,
-                  batch_size: int = 32) -> float:
-    """Mean next-token NLL per response token over ``data`` (nan when empty)."""
+                  batch_size: int = 32, dist: DistContext | None = None) -> float:
+    """Mean next-token NLL per response token over ``data`` (nan when empty).
+
+    Data-parallel: each rank scores every W-th example and the sums are added over ranks
+    (the same mean as one process, up to summation order).
+    """
     if not data:
         return float("nan")
+    if dist is not None and dist.distributed:
+        total, count = _nll_sum(model, data[dist.rank::dist.world_size], pad_id, device,
+                                batch_size)
+        sums = dist.all_sum(torch.tensor([total, count], dtype=torch.float64,
+                                         device=dist.device)).tolist()
+        return sums[0] / max(sums[1], 1)
+    total, count = _nll_sum(model, data, pad_id, device, batch_size)
+    return total / max(count, 1)
+
+
+def _nll_sum(model: Any, data: Sequence[Encoded], pad_id: int, device: torch.device,
+             batch_size: int) -> tuple[float, int]:
+    """Summed next-token NLL of the response tokens of ``data`` and their count."""
     model.eval()
     total, count = 0.0, 0
     for lo in range(0, len(data), batch_size):
@@ -193,7 +223,26 @@ def evaluate_loss(model: Any, data: Sequence[Encoded], pad_id: int, device: torc
         total += float(nll)
         count += int((labels != -100).sum())
     model.train()
-    return total / max(count, 1)
+    return total, count
+
+
+def shard_batch(batch: dict[str, torch.Tensor], dist: DistContext) -> dict[str, torch.Tensor]:
+    """This rank's rows of a right-padded global batch, with the response-token count.
+
+    Rows are a contiguous, near-equal shard (:meth:`~lla_tasks.distributed.DistContext.shard`
+    with ``even=False``; exact either way, because the denominator is global); columns
+    past the shard's longest example are dropped (right padding, causal attention: the kept
+    logits do not change). Adds ``num_items_in_batch`` = (global next-token targets) / W, the
+    loss denominator that makes the mean over ranks the global-batch mean.
+    """
+    global_items = int((batch["labels"][:, 1:] != -100).sum())
+    rows = dist.shard(len(batch["input_ids"]), "examples in a batch", even=False)
+    out = {k: v[rows] for k, v in batch.items()}
+    width = max(int(out["attention_mask"].sum(1).max()), 1)
+    out = {k: v[:, :width] for k, v in out.items()}
+    out["num_items_in_batch"] = torch.tensor(global_items / dist.world_size,
+                                             dtype=torch.float32)
+    return out
 
 
 def _save_checkpoint(out_dir: Path, model: Any, tokenizer: Any, opt: torch.optim.Optimizer,
@@ -213,22 +262,49 @@ def _load_trainer_state(out_dir: Path, opt: torch.optim.Optimizer) -> list[dict]
 
 
 def _curve_row(step: int, lr: float, losses: list[float], model: Any, train_eval: Sequence[Encoded],
-               heldout: Sequence[Encoded], pad_id: int, device: torch.device, seconds: float
+               heldout: Sequence[Encoded], pad_id: int, dist: DistContext, seconds: float
                ) -> dict:
-    row = {"step": step, "lr": lr,
-           "train_loss": float(np.mean(losses)) if losses else float("nan"),
-           "train_eval_loss": evaluate_loss(model, train_eval, pad_id, device),
-           "heldout_loss": evaluate_loss(model, heldout, pad_id, device),
+    train_loss = dist.mean_floats({"x": float(np.mean(losses))})["x"] if losses else float("nan")
+    device = dist.device
+    row = {"step": step, "lr": lr, "train_loss": train_loss,
+           "train_eval_loss": evaluate_loss(model, train_eval, pad_id, device, dist=dist),
+           "heldout_loss": evaluate_loss(model, heldout, pad_id, device, dist=dist),
            "seconds": round(seconds, 2)}
     log.info("sft step %d: train %.3f (eval %.3f), held-out %.3f", step, row["train_loss"],
              row["train_eval_loss"], row["heldout_loss"])
     return row
 
 
+def _global_batch(step: int, train: Sequence[Encoded], lengths: np.ndarray, cfg: SftConfig,
+                  pad: int, noise: MotionNoise | None) -> dict[str, torch.Tensor]:
+    """The whole batch of optimiser step ``step`` (CPU), motion noise applied."""
+    idx = batch_indices(step, lengths, cfg.batch_size, cfg.seed)
+    batch = collate([train[i] for i in idx], pad)
+    if noise is not None:
+        gen = torch.Generator().manual_seed(cfg.seed * 1_000_003 + step)
+        batch["input_ids"] = noise(batch["input_ids"], gen)
+    return batch
+
+
+def backward_step(net: Any, batch: dict[str, torch.Tensor], dist: DistContext) -> float:
+    """Forward + backward of this rank's shard of a global ``batch``; returns its loss.
+
+    ``net`` is the DDP-wrapped model under torchrun (gradients averaged in ``backward``), the
+    model itself on one process.
+    """
+    shard = {k: v.to(dist.device) for k, v in shard_batch(batch, dist).items()}
+    loss = net(**shard).loss
+    loss.backward()
+    return float(loss.detach())
+
+
 def train_sft(cfg: SftConfig, model: Any, tokenizer: Any, train: Sequence[Encoded],
               heldout: Sequence[Encoded], meta: dict, resume_step: int = 0,
-              progress: bool = True, noise: MotionNoise | None = None) -> TrainResult:
+              progress: bool = True, noise: MotionNoise | None = None,
+              dist: DistContext | None = None) -> TrainResult:
     """Run (or continue) SFT; checkpoints under ``cfg.out_dir``, final model in ``model/``.
+
+    Every rank returns the same final weights; only rank 0 writes ``cfg.out_dir``.
 
     Args:
         cfg: The SFT settings.
@@ -238,47 +314,51 @@ def train_sft(cfg: SftConfig, model: Any, tokenizer: Any, train: Sequence[Encode
         resume_step: Step of the checkpoint ``model`` came from (its optimiser state is loaded).
         progress: Show a tqdm bar.
         noise: Motion-token input noise (None = plain SFT); seeded per step.
+        dist: Data-parallel context (None = one process on ``cfg.device``).
     """
     from tqdm import tqdm
 
-    device, out_dir, pad = resolve_device(cfg.device), Path(cfg.out_dir), tokenizer.pad_token_id
-    model.to(device).train()
+    dist = dist or DistContext(device=resolve_device(cfg.device))
+    # Fail fast: every batch (the epoch's last one is len(train) % batch_size) needs W rows.
+    dist.shard(min(cfg.batch_size, len(train) % cfg.batch_size or cfg.batch_size),
+               "smallest batch (train examples % batch_size)", even=False)
+    out_dir, pad = Path(cfg.out_dir), tokenizer.pad_token_id
+    model.to(dist.device).train()
+    net = wrap_ddp(model, dist)  # DDP broadcasts rank 0's weights here
     opt = torch.optim.AdamW(model.parameters(), lr=cfg.lr, betas=(0.9, 0.95),
                             weight_decay=cfg.weight_decay)
     history = _load_trainer_state(out_dir, opt) if resume_step else []
     sub = np.random.default_rng(cfg.seed).permutation(len(train))[:64]
     train_eval = [train[i] for i in sorted(sub)]
     if not history:
-        history.append(_curve_row(0, 0.0, [], model, train_eval, heldout, pad, device, 0.0))
+        history.append(_curve_row(0, 0.0, [], model, train_eval, heldout, pad, dist, 0.0))
     seconds, losses = 0.0, []
     lengths = np.array([len(ids) for ids, _ in train])
     base_seconds = history[-1]["seconds"] if resume_step else 0.0
-    for step in tqdm(range(resume_step, cfg.steps), desc="sft", disable=not progress,
-                     initial=resume_step, total=cfg.steps):
+    for step in tqdm(range(resume_step, cfg.steps), desc="sft",
+                     disable=not (progress and dist.is_main), initial=resume_step,
+                     total=cfg.steps):
         t0 = time.perf_counter()
         lr = cfg.lr * lr_factor(step, cfg.warmup_steps, cfg.steps)
         for g in opt.param_groups:
             g["lr"] = lr
-        idx = batch_indices(step, lengths, cfg.batch_size, cfg.seed)
-        batch = collate([train[i] for i in idx], pad)
-        if noise is not None:
-            gen = torch.Generator().manual_seed(cfg.seed * 1_000_003 + step)
-            batch["input_ids"] = noise(batch["input_ids"], gen)
-        batch = {k: v.to(device) for k, v in batch.items()}
-        loss = model(**batch).loss
         opt.zero_grad(set_to_none=True)
-        loss.backward()
+        losses.append(backward_step(net, _global_batch(step, train, lengths, cfg, pad, noise),
+                                    dist))
         torch.nn.utils.clip_grad_norm_(model.parameters(), cfg.grad_clip)
         opt.step()
-        losses.append(float(loss.detach()))
         seconds += time.perf_counter() - t0
         done = step + 1
         if done % cfg.eval_every == 0 or done == cfg.steps:
-            history.append(_curve_row(done, lr, losses, model, train_eval, heldout, pad, device,
+            history.append(_curve_row(done, lr, losses, model, train_eval, heldout, pad, dist,
                                       base_seconds + seconds))
             losses = []
-        if done % cfg.checkpoint_every == 0 or done == cfg.steps:
+        if (done % cfg.checkpoint_every == 0 or done == cfg.steps) and dist.is_main:
             _save_checkpoint(out_dir, model, tokenizer, opt, cfg, done, history, meta)
-    with atomic_dir(out_dir / FINAL) as tmp:
-        save_model_dir(tmp, model, tokenizer, cfg, {**meta, "step": cfg.steps})
+    if dist.distributed:
+        dist.check_same(params_digest(model), "SFT weights after training")
+    if dist.is_main:
+        with atomic_dir(out_dir / FINAL) as tmp:
+            save_model_dir(tmp, model, tokenizer, cfg, {**meta, "step": cfg.steps})
+    dist.barrier()
     return TrainResult(model, tokenizer, cfg.steps, resume_step, seconds, history)

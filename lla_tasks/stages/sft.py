@@ -6,10 +6,16 @@ when the config matches) → save ``<out_dir>/model/`` → measure well-formedne
 prompts (val + test captions) with and without constrained decoding → write
 ``<reports_dir>/sft.json`` (metrics), ``sft_loss.csv`` and ``sft_loss.png`` (train + held-out
 loss curve).
+
+Data-parallel under ``torchrun`` (``lla sft --nproc W``): every rank builds the same examples,
+tokenizer and base model (checked by hash across ranks) and trains its shard of each global
+batch (DDP, :mod:`lla_tasks.lla.train`); rank 0 alone writes the model, curve and report and
+runs the well-formedness evaluation; the other ranks return ``{"rank": r, ...}``.
 """
 
 from __future__ import annotations
 
+import hashlib
 import logging
 import time
 from collections import Counter
@@ -18,6 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
+from lla_tasks import distributed
 from lla_tasks.io.atomic import atomic_path, atomic_write_json, remove_stale_temporaries
 from lla_tasks.lla.config import SftConfig
 from lla_tasks.lla.data import (
@@ -139,8 +146,20 @@ def _encode_all(tok: object, examples: Sequence[SftExample], cfg: SftConfig
     return train, heldout, dropped
 
 
+def _data_digest(tok: object, train: Sequence, heldout: Sequence) -> str:
+    """Hash of the vocabulary and the encoded examples (ranks must train on the same data)."""
+    h = hashlib.sha1(repr(sorted(tok.get_vocab().items())).encode())  # type: ignore[attr-defined]
+    h.update(repr((list(train), list(heldout))).encode())
+    return h.hexdigest()
+
+
 def run(cfg: SftConfig, progress: bool = True) -> dict:
     """Train + save + evaluate; returns the report (also ``<reports_dir>/sft.json``)."""
+    with distributed.session(cfg.device) as dist:
+        return _run(cfg, progress, dist)
+
+
+def _run(cfg: SftConfig, progress: bool, dist: distributed.DistContext) -> dict:
     import torch
 
     from lla_tasks.lla.base_model import count_parameters
@@ -152,16 +171,23 @@ def run(cfg: SftConfig, progress: bool = True) -> dict:
         torch.set_num_threads(cfg.threads)
     n, k = read_vocab_size(cfg.tokens_dir, cfg.tokenizer_model_dir)
     examples = build_examples(cfg)
-    Path(cfg.out_dir).mkdir(parents=True, exist_ok=True)
-    remove_stale_temporaries(cfg.out_dir)
+    if dist.is_main:
+        Path(cfg.out_dir).mkdir(parents=True, exist_ok=True)
+        remove_stale_temporaries(cfg.out_dir)
+    dist.barrier()  # no rank reads the checkpoint while rank 0 cleans the folder
     model, tok, resume, source, added = prepare_model(cfg, examples, n, k)
     train, heldout, dropped = _encode_all(tok, examples, cfg)
+    if dist.distributed:
+        dist.check_same(_data_digest(tok, train, heldout), "SFT vocabulary and examples")
     meta = {"num_codebooks": n, "codebook_size": k, "base_model": source,
             "parameters": count_parameters(model)}
     vocab = motion_vocab(tok, n, k)
     noise = (MotionNoise(vocab.code_ids, len(tok), cfg.motion_input_noise)
              if cfg.motion_input_noise > 0 else None)
-    result = train_sft(cfg, model, tok, train, heldout, meta, resume, progress, noise)
+    result = train_sft(cfg, model, tok, train, heldout, meta, resume, progress, noise, dist)
+    if not dist.is_main:
+        return {"stage": "sft", "rank": dist.rank, "world_size": dist.world_size,
+                "steps": result.step, "note": "rank 0 writes the model and reports"}
     lla = LanguageActionModel(result.model.eval(), tok, vocab, cfg)
     prompts = heldout_prompts(examples, cfg.eval_max_prompts)
     wf = {mode: well_formedness(lla, prompts, cfg.eval_samples, cfg.seed, mode == "constrained")
@@ -178,7 +204,7 @@ def run(cfg: SftConfig, progress: bool = True) -> dict:
         "training": {"steps": result.step, "resumed_from": resume,
                      "train_seconds": round(result.seconds, 1),
                      "seconds_per_step": result.seconds / max(result.step - resume, 1),
-                     "device": str(lla.device)},
+                     "device": str(lla.device), "world_size": dist.world_size},
         "loss": {"train_start": first["train_eval_loss"], "train_end": last["train_eval_loss"],
                  "heldout_start": first["heldout_loss"], "heldout_end": last["heldout_loss"],
                  "heldout_best": min(r["heldout_loss"] for r in result.history)},

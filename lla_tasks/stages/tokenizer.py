@@ -10,6 +10,11 @@ split → train the dual-branch VQ-VAE (:mod:`lla_tasks.tokenizer.train`) → wr
 
 ``run_ablations(cfg)``: the same data, budget and seed for (a) the configured model, (b) one
 codebook of equal bits, (c) no cross loss → ``<reports_dir>/tokenizer_ablations.{json,md}``.
+
+Both run data-parallel under ``torchrun`` (``lla tokenizer --nproc W``): every rank loads the
+data and trains on its shard of each global batch (:mod:`lla_tasks.distributed`); rank 0 alone
+writes the model, tokens and reports and runs the evaluation; the other ranks return
+``{"rank": r, ...}`` after training.
 """
 
 from __future__ import annotations
@@ -23,6 +28,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 
+from lla_tasks import distributed
 from lla_tasks.config import to_mapping
 from lla_tasks.errors import LlaError
 from lla_tasks.io.atomic import atomic_path, atomic_write_text, remove_stale_temporaries
@@ -117,25 +123,35 @@ def _save_model(cfg: TokenizerConfig, prep: Prepared, state_dict: dict, model_di
     atomic_write_text(model_dir / "config.yaml", yaml.safe_dump(to_mapping(cfg), sort_keys=False))
 
 
-def fit(cfg: TokenizerConfig, prep: Prepared, model_dir: Path, progress: bool = True
-        ) -> tuple[Tokenizer, dict]:
-    """Train (resuming when possible), save the model; return it and training figures."""
-    model_dir.mkdir(parents=True, exist_ok=True)
-    remove_stale_temporaries(model_dir)
+def fit(cfg: TokenizerConfig, prep: Prepared, model_dir: Path, progress: bool = True,
+        dist: distributed.DistContext | None = None) -> tuple[Tokenizer | None, dict]:
+    """Train (resuming when possible), save the model; return it and training figures.
+
+    Data-parallel: every rank trains; rank 0 saves and returns the tokenizer, the others
+    return ``(None, figures)``.
+    """
+    dist = dist or distributed.DistContext(device=distributed.resolve_device(cfg.device))
+    if dist.is_main:
+        model_dir.mkdir(parents=True, exist_ok=True)
+        remove_stale_temporaries(model_dir)
+    dist.barrier()  # no rank reads a checkpoint while rank 0 cleans the folder
     sampler = WindowSampler(prep.train_clips, cfg.window, prep.norms["human"],
                             prep.norms["robot"], prep.human_mirror, prep.robot_mirror,
                             cfg.mirror_prob, cfg.source_balance)
     state = train(cfg, sampler, int(prep.norms["human"].mean.shape[0]), prep.data.robot_dim,
                   model_dir, prep.slices, {"pairing": prep.data.pairing},
-                  progress=progress)
+                  progress=progress, dist=dist)
     info = {"steps": state.step, "pairing": prep.data.pairing,
-            "robot_mirror": prep.robot_mirror is not None}
-    _save_model(cfg, prep, state.model.state_dict(), model_dir, info)
+            "robot_mirror": prep.robot_mirror is not None, "world_size": dist.world_size}
     last = state.history[-1] if state.history else {}
     figures = {"steps": state.step, "seconds": round(state.seconds, 1),
                "windows_per_s": state.step * cfg.batch_size / max(state.seconds, 1e-9),
+               "world_size": dist.world_size,
                "final": {k: v for k, v in last.items() if k not in ("step", "seconds")},
                "history": state.history}
+    if not dist.is_main:
+        return None, figures
+    _save_model(cfg, prep, state.model.state_dict(), model_dir, info)
     return load_tokenizer(model_dir, device="cpu"), figures
 
 
@@ -232,13 +248,21 @@ def run(cfg: TokenizerConfig, progress: bool = True) -> dict:
     """Train + export + metrics; returns the report (also ``<reports_dir>/tokenizer.json``)."""
     t0 = time.perf_counter()
     prep = prepare(cfg)
-    tok, training = fit(cfg, prep, Path(cfg.model_dir), progress)
+    with distributed.session(cfg.device) as dist:
+        tok, training = fit(cfg, prep, Path(cfg.model_dir), progress, dist)
+    if tok is None:  # a data-parallel rank other than 0: rank 0 evaluates and writes
+        return _worker_report(dist, training)
     metrics, rows = evaluate(tok, prep, cfg.eval_sources)
     tokens = _export(tok, rows, prep, Path(cfg.tokens_dir))
     report = report_mod.build_report(cfg, _data_info(prep), training, metrics, tokens,
                                      seconds=time.perf_counter() - t0)
     report_mod.write_stage_report(Path(cfg.reports_dir), report, training["history"], metrics)
     return report
+
+
+def _worker_report(dist: distributed.DistContext, training: dict) -> dict:
+    return {"stage": "tokenizer", "rank": dist.rank, "world_size": dist.world_size,
+            "steps": training["steps"], "note": "rank 0 writes the model, tokens and reports"}
 
 
 def ablation_variants(cfg: TokenizerConfig) -> dict[str, TokenizerConfig]:
@@ -267,9 +291,15 @@ def run_ablations(cfg: TokenizerConfig, progress: bool = True) -> dict:
     prep = prepare(cfg)
     root = Path(cfg.model_dir).with_name(Path(cfg.model_dir).name + "_ablations")
     results = {}
-    for name, vcfg in ablation_variants(cfg).items():
-        log.info("ablation %s", name)
-        tok, training = fit(vcfg, prep, root / name, progress)
+    with distributed.session(cfg.device) as dist:
+        for name, vcfg in ablation_variants(cfg).items():
+            log.info("ablation %s", name)
+            tok, training = fit(vcfg, prep, root / name, progress, dist)
+            if tok is not None:
+                results[name] = (vcfg, tok, training)
+    if not dist.is_main:
+        return _worker_report(dist, training)
+    for name, (vcfg, tok, training) in list(results.items()):
         metrics, _ = evaluate(tok, prep, cfg.eval_sources)
         results[name] = {"config": {"partitioned": vcfg.partitioned,
                                     "cross_loss": vcfg.cross_loss,

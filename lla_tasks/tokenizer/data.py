@@ -352,17 +352,32 @@ class WindowSampler:
         robot = clip.robot[start:stop] if clip.robot is not None else None
         return clip.human[start:stop], robot, stop - start
 
-    def sample(self, batch_size: int, rng: np.random.Generator) -> Batch:
-        """Draw ``batch_size`` windows (draws from ``rng`` in a fixed order: deterministic)."""
+    def sample(self, batch_size: int, rng: np.random.Generator, keep: slice | None = None
+               ) -> Batch:
+        """Draw ``batch_size`` windows (draws from ``rng`` in a fixed order: deterministic).
+
+        Args:
+            batch_size: The global batch B.
+            rng: The generator (every data-parallel rank holds the same one).
+            keep: Rows of the global batch to return (a rank's shard, e.g. ``slice(8, 16)``);
+                every window is still drawn, so ``rng`` advances exactly as for the whole
+                batch and the shards of all ranks together are the one-process batch.
+        """
+        rows = range(batch_size)[keep] if keep is not None else range(batch_size)
+        lo, n_rows = (rows.start, len(rows))
         w = self.window
-        human = np.zeros((batch_size, w, FEATURE_DIM), np.float32)
-        robot = np.zeros((batch_size, w, self.robot_dim), np.float32)
-        mask = np.zeros((batch_size, w), np.float32)
-        paired = np.zeros(batch_size, bool)
+        human = np.zeros((n_rows, w, FEATURE_DIM), np.float32)
+        robot = np.zeros((n_rows, w, self.robot_dim), np.float32)
+        mask = np.zeros((n_rows, w), np.float32)
+        paired = np.zeros(n_rows, bool)
         picks = rng.choice(len(self.clips), size=batch_size, p=self.prob)
-        for b, idx in enumerate(picks):
+        for g, idx in enumerate(picks):
             h, r, n = self._window(self.clips[idx], rng)
-            if rng.random() < self.mirror_prob:
+            mirrored = rng.random() < self.mirror_prob
+            b = g - lo
+            if not 0 <= b < n_rows:
+                continue
+            if mirrored:
                 h = self.mirrors[0].apply(h)
                 r = self.mirrors[1].apply(r) if (r is not None and self.mirrors[1]) else None
             human[b, :n] = self.human_norm.normalize(h)

@@ -113,11 +113,16 @@ class PartitionedQuantizer(nn.Module):
     """N independent ``VectorQuantize`` codebooks, one per sub-block of a latent step.
 
     With ``num_codebooks = 1`` it is a plain VQ over the whole step (the ablation).
+    ``sync_codebook`` (data-parallel training, :mod:`lla_tasks.distributed`): the EMA
+    statistics (code counts and sums) are summed over ranks before each update, so every rank
+    makes the update one process would make on the global batch; k-means initialisation and
+    dead-code replacement sample from all ranks' vectors (same codebooks on every rank).
     """
 
     def __init__(self, num_codebooks: int, codebook_size: int, code_dim: int, *,
                  ema_decay: float, kmeans_init: bool, kmeans_iters: int,
-                 dead_code_ratio: float, rotation_trick: bool) -> None:
+                 dead_code_ratio: float, rotation_trick: bool,
+                 sync_codebook: bool = False) -> None:
         super().__init__()
         self.num_codebooks = num_codebooks
         self.codebook_size = codebook_size
@@ -133,7 +138,7 @@ class PartitionedQuantizer(nn.Module):
                 commitment_weight=1.0,  # weighted by alpha in the training loss
                 rotation_trick=rotation_trick,
                 straight_through=False,
-                sync_codebook=False,
+                sync_codebook=sync_codebook,
             )
             for _ in range(num_codebooks)
         )
@@ -162,9 +167,11 @@ class DualVQVAE(nn.Module):
     """E_human, E_robot → shared partitioned quantiser → D_human, D_robot.
 
     Inputs and outputs are *normalised* features (see :mod:`lla_tasks.tokenizer.data`).
+    ``sync_codebook``: see :class:`PartitionedQuantizer` (True only inside a process group).
     """
 
-    def __init__(self, cfg: TokenizerConfig, human_dim: int, robot_dim: int) -> None:
+    def __init__(self, cfg: TokenizerConfig, human_dim: int, robot_dim: int,
+                 sync_codebook: bool = False) -> None:
         super().__init__()
         self.downsample = cfg.downsample
         self.human_dim, self.robot_dim = human_dim, robot_dim
@@ -183,7 +190,7 @@ class DualVQVAE(nn.Module):
         self.quantizer = PartitionedQuantizer(
             n, k, d, ema_decay=cfg.ema_decay, kmeans_init=cfg.kmeans_init,
             kmeans_iters=cfg.kmeans_iters, dead_code_ratio=cfg.dead_code_ratio,
-            rotation_trick=cfg.rotation_trick)
+            rotation_trick=cfg.rotation_trick, sync_codebook=sync_codebook)
 
     def pad(self, x: Tensor) -> Tensor:
         """Edge-pad ``(B, T, D)`` along time to a multiple of the downsampling factor."""

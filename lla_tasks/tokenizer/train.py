@@ -13,6 +13,15 @@ update of the shared codebooks per step), decode, and minimise
 
 on normalised features, masked on padded frames. Human-only windows only train the human
 branch. Checkpoints carry their config and every RNG state, so a resumed run continues exactly.
+
+Data-parallel (``torchrun``, :mod:`lla_tasks.distributed`): every rank draws the same global
+batch of ``batch_size`` windows and keeps its shard of ``batch_size / W``; each loss term is
+normalised by its *global* count (frames, paired frames, paired latent steps, quantised rows),
+the quantiser's EMA statistics and the gradients are summed/averaged over ranks, so a step's
+gradient and EMA update equal one process's on the same batch (up to summation order), and the
+logged metrics are the global batch's. Not identical: the first step's k-means initialisation
+and dead-code replacement draw their samples per rank. Rank 0 alone writes checkpoints and
+``loss.csv``.
 """
 
 from __future__ import annotations
@@ -32,6 +41,7 @@ from torch.nn import functional
 from tqdm.auto import tqdm
 
 from lla_tasks.config import to_mapping
+from lla_tasks.distributed import DistContext, average_gradients, broadcast_module, params_digest
 from lla_tasks.io.atomic import atomic_path, atomic_write_text
 from lla_tasks.motion.humanml3d import feature_slices
 from lla_tasks.tokenizer.config import TokenizerConfig
@@ -46,6 +56,7 @@ __all__ = [
     "compute_losses",
     "lr_at",
     "train",
+    "backward_step",
     "save_checkpoint",
     "CHECKPOINT",
     "LOSS_CSV",
@@ -82,7 +93,7 @@ class TrainState:
 
 
 def masked_recon(pred: Tensor, target: Tensor, mask: Tensor,
-                 extra: list[tuple[slice, float]]) -> Tensor:
+                 extra: list[tuple[slice, float]], frames: Tensor | None = None) -> Tensor:
     """Smooth-L1 reconstruction of ``(B, T, D)`` normalised features over the real frames.
 
     Args:
@@ -91,9 +102,11 @@ def masked_recon(pred: Tensor, target: Tensor, mask: Tensor,
         mask: ``(B, T)`` 1 on real frames.
         extra: ``(columns, weight)`` blocks whose mean error is added with that weight
             (T2M-GPT adds 0.5 × the position block).
+        frames: Denominator (default: the real frames of ``mask``; data-parallel: the global
+            count divided by W, so that the mean over ranks is the global-batch mean).
     """
     pred = pred[:, : target.shape[1]]
-    frames = mask.sum().clamp(min=1.0)
+    frames = mask.sum().clamp(min=1.0) if frames is None else frames.clamp(min=1e-12)
     err = functional.smooth_l1_loss(pred, target, reduction="none")  # (B, T, D)
     loss = (err.mean(-1) * mask).sum() / frames
     for cols, weight in extra:
@@ -116,19 +129,36 @@ def loss_blocks(cfg: TokenizerConfig, robot_slices: dict[str, slice] | None
     return out
 
 
-def _perplexity(indices: Tensor, codebook_size: int) -> float:
-    """Mean over codebooks of exp(entropy) of the code histogram of ``indices`` ``(..., N)``."""
+def _perplexity(indices: Tensor, codebook_size: int, dist: DistContext | None = None) -> float:
+    """Mean over codebooks of exp(entropy) of the code histogram of ``indices`` ``(..., N)``
+    (histograms summed over ranks: the global batch's perplexity)."""
     flat = indices.reshape(-1, indices.shape[-1])
+    counts = torch.stack([torch.bincount(flat[:, i], minlength=codebook_size)
+                          for i in range(flat.shape[1])]).float()  # (N, K)
+    if dist is not None:
+        counts = dist.all_sum(counts)
     out = []
     for i in range(flat.shape[1]):
-        p = torch.bincount(flat[:, i], minlength=codebook_size).float()
+        p = counts[i]
         p = p / p.sum()
         out.append(torch.exp(-(p[p > 0] * p[p > 0].log()).sum()).item())
     return float(np.mean(out))
 
 
+def _denominators(mask: Tensor, mask_r: Tensor, downsample: int, rows: int,
+                  dist: DistContext | None) -> Tensor:
+    """``(4,)`` real frames, paired real frames, paired latent steps and quantised rows: of
+    this batch, or (data-parallel) of the global batch divided by W."""
+    counts = torch.stack([mask.sum(), mask_r.sum(), mask_r[:, ::downsample].sum(),
+                          mask.new_tensor(float(rows))])
+    if dist is None or not dist.distributed:
+        return counts
+    return dist.all_sum(counts) / dist.world_size
+
+
 def compute_losses(model: DualVQVAE, batch: dict[str, Tensor], cfg: TokenizerConfig,
-                   robot_slices: dict[str, slice] | None) -> dict[str, Tensor]:
+                   robot_slices: dict[str, slice] | None, dist: DistContext | None = None
+                   ) -> dict[str, Tensor]:
     """All loss terms of one batch (see the module docstring); ``loss`` is the total.
 
     Args:
@@ -136,6 +166,9 @@ def compute_losses(model: DualVQVAE, batch: dict[str, Tensor], cfg: TokenizerCon
         batch: ``human`` (B, W, 263), ``robot`` (B, W, D_r), ``mask`` (B, W), ``paired`` (B,).
         cfg: Loss weights.
         robot_slices: The robot feature blocks (for the extra weights), or None.
+        dist: Data-parallel context: ``batch`` is this rank's shard and every term is
+            normalised by the global count / W, so the terms' mean over ranks (and the
+            averaged gradient) is the global batch's. None = one process.
     """
     blocks = loss_blocks(cfg, robot_slices)
     wh, wr = blocks["human"], blocks["robot"]
@@ -144,22 +177,26 @@ def compute_losses(model: DualVQVAE, batch: dict[str, Tensor], cfg: TokenizerCon
     n_pair = int(paired.sum())
     z_h = model.encode(x_h, "human")  # (B, S, N·d)
     z = torch.cat([z_h, model.encode(x_r, "robot")]) if n_pair else z_h
+    den = _denominators(mask, mask_r, model.downsample, len(z), dist)
     qout = model.quantizer(z)
     q_h, q_r = qout.quantized[: len(x_h)], qout.quantized[len(x_h):]
     zero = x_h.new_zeros(())
-    terms = {"intra_human": masked_recon(model.decode(q_h, "human"), x_h, mask, wh),
+    # The quantiser's commitment is a mean over this batch's rows: rescale to the global mean.
+    commit = qout.commitment if dist is None or not dist.distributed else \
+        qout.commitment * (len(z) / den[3])
+    terms = {"intra_human": masked_recon(model.decode(q_h, "human"), x_h, mask, wh, den[0]),
              "intra_robot": zero, "cross_robot_from_human": zero,
-             "cross_human_from_robot": zero, "commit": qout.commitment}
+             "cross_human_from_robot": zero, "commit": commit}
     if n_pair:
-        terms["intra_robot"] = masked_recon(model.decode(q_r, "robot"), x_r, mask_r, wr)
+        terms["intra_robot"] = masked_recon(model.decode(q_r, "robot"), x_r, mask_r, wr, den[1])
         if cfg.cross_loss and cfg.beta > 0:
             terms["cross_robot_from_human"] = masked_recon(
-                model.decode(q_h[paired], "robot"), x_r, mask_r, wr)
+                model.decode(q_h[paired], "robot"), x_r, mask_r, wr, den[1])
             terms["cross_human_from_robot"] = masked_recon(
-                model.decode(q_r, "human"), x_h[paired], mask_r, wh)
+                model.decode(q_r, "human"), x_h[paired], mask_r, wh, den[1])
         steps = mask_r[:, :: model.downsample]  # (P, S): latent steps starting on a real frame
         gap = (z_h[paired] - z[len(x_h):]).square().mean(-1)  # (P, S)
-        terms["align"] = (gap * steps).sum() / steps.sum().clamp(min=1.0)
+        terms["align"] = (gap * steps).sum() / den[2].clamp(min=1e-12)
     else:
         terms["align"] = zero
     terms["loss"] = (terms["intra_human"] + terms["intra_robot"] + cfg.alpha * terms["commit"]
@@ -187,20 +224,38 @@ def _to_tensors(batch: Batch, device: torch.device) -> dict[str, Tensor]:
             "paired": torch.from_numpy(batch.paired).to(device)}
 
 
+def backward_step(state: TrainState, sampler: WindowSampler, cfg: TokenizerConfig,
+                  robot_slices: dict[str, slice] | None, dist: DistContext
+                  ) -> tuple[dict[str, Tensor], dict[str, Tensor]]:
+    """Draw the step's batch (this rank's shard), compute the losses, backpropagate and
+    average the gradients over ranks; the optimiser step is the caller's.
+
+    Returns:
+        ``(terms, batch)``: the loss terms of :func:`compute_losses` and this rank's shard.
+    """
+    batch = _to_tensors(sampler.sample(cfg.batch_size, state.rng,
+                                       keep=dist.shard(cfg.batch_size)), dist.device)
+    terms = compute_losses(state.model, batch, cfg, robot_slices, dist)
+    state.optimizer.zero_grad(set_to_none=True)
+    terms["loss"].backward()
+    average_gradients(state.model.parameters(), dist)
+    return terms, batch
+
+
 def _train_step(state: TrainState, sampler: WindowSampler, cfg: TokenizerConfig,
-                robot_slices: dict[str, slice] | None, device: torch.device) -> dict[str, float]:
-    batch = _to_tensors(sampler.sample(cfg.batch_size, state.rng), device)
+                robot_slices: dict[str, slice] | None, dist: DistContext) -> dict[str, float]:
     lr = lr_at(state.step, cfg)
     for group in state.optimizer.param_groups:
         group["lr"] = lr
-    terms = compute_losses(state.model, batch, cfg, robot_slices)
-    state.optimizer.zero_grad(set_to_none=True)
-    terms["loss"].backward()
+    terms, batch = backward_step(state, sampler, cfg, robot_slices, dist)
     state.optimizer.step()
     state.step += 1
     row = {k: float(v.detach()) for k, v in terms.items() if k != "indices"}
-    row.update(step=state.step, lr=lr, paired_share=float(batch["paired"].float().mean()),
-               perplexity=_perplexity(terms["indices"], state.model.quantizer.codebook_size))
+    row["paired_share"] = float(batch["paired"].float().mean())
+    row = dist.mean_floats(row)  # shards are equal in size: the global batch's values
+    row.update(step=state.step, lr=lr,
+               perplexity=_perplexity(terms["indices"], state.model.quantizer.codebook_size,
+                                      dist))
     return row
 
 
@@ -249,8 +304,10 @@ def write_loss_csv(path: Path, history: list[dict[str, float]]) -> None:
 
 def train(cfg: TokenizerConfig, sampler: WindowSampler, human_dim: int, robot_dim: int,
           out_dir: Path, robot_slices: dict[str, slice] | None, extra: dict[str, Any],
-          progress: bool = True) -> TrainState:
+          progress: bool = True, dist: DistContext | None = None) -> TrainState:
     """Train (or resume and finish training) a tokenizer; returns the final state.
+
+    Every rank returns the same final weights; only rank 0 writes ``out_dir``.
 
     Args:
         cfg: The config (seed, budget, loss weights, architecture).
@@ -259,33 +316,41 @@ def train(cfg: TokenizerConfig, sampler: WindowSampler, human_dim: int, robot_di
         out_dir: Folder of ``checkpoint.pt`` and ``loss.csv``.
         robot_slices: The robot feature blocks (extra loss weights), or None.
         extra: Saved into every checkpoint (normalisation, feature layout).
-        progress: Show a tqdm bar.
+        progress: Show a tqdm bar (rank 0).
+        dist: Data-parallel context (None = one process on ``cfg.device``).
     """
     if cfg.threads:
         torch.set_num_threads(cfg.threads)
-    device = resolve_device(cfg.device)
+    dist = dist or DistContext(device=resolve_device(cfg.device))
+    dist.shard(cfg.batch_size)  # fail fast: the global batch must split evenly
     torch.manual_seed(cfg.seed)
-    model = DualVQVAE(cfg, human_dim, robot_dim).to(device)
+    model = DualVQVAE(cfg, human_dim, robot_dim, sync_codebook=dist.distributed).to(dist.device)
     optimizer = torch.optim.AdamW(model.parameters(), lr=cfg.lr, betas=(0.9, 0.99),
                                   weight_decay=0.0)
     state = TrainState(model, optimizer, np.random.default_rng(cfg.seed))
     ckpt_path = Path(out_dir) / CHECKPOINT
     _try_resume(ckpt_path, state, cfg)
+    broadcast_module(model, dist)  # identical start on every rank (resumed or fresh)
     model.train()
-    bar = tqdm(total=cfg.steps, initial=state.step, desc="tokenizer", disable=not progress)
+    bar = tqdm(total=cfg.steps, initial=state.step, desc="tokenizer",
+               disable=not (progress and dist.is_main))
     t0 = time.perf_counter() - state.seconds
     while state.step < cfg.steps:
-        row = _train_step(state, sampler, cfg, robot_slices, device)
+        row = _train_step(state, sampler, cfg, robot_slices, dist)
         state.seconds = time.perf_counter() - t0
         if state.step % cfg.log_every == 0 or state.step == cfg.steps:
             state.history.append({**row, "seconds": state.seconds})
             bar.set_postfix(loss=f"{row['loss']:.3f}", ppl=f"{row['perplexity']:.1f}")
-        if state.step % cfg.ckpt_every == 0 and state.step < cfg.steps:
+        if state.step % cfg.ckpt_every == 0 and state.step < cfg.steps and dist.is_main:
             save_checkpoint(ckpt_path, state, cfg, extra)
         bar.update(1)
     bar.close()
-    save_checkpoint(ckpt_path, state, cfg, extra)
-    write_loss_csv(Path(out_dir) / LOSS_CSV, state.history)
+    if dist.distributed:
+        dist.check_same(params_digest(model), "tokenizer weights after training")
+    if dist.is_main:
+        save_checkpoint(ckpt_path, state, cfg, extra)
+        write_loss_csv(Path(out_dir) / LOSS_CSV, state.history)
+    dist.barrier()
     return state
 
 
