@@ -171,3 +171,70 @@ def test_mean_ci95_of_a_known_sample() -> None:
     assert ci == pytest.approx(1.96 * math.sqrt(1.25) / 2)
     assert em.mean_ci95([7.0] * 20) == (7.0, 0.0)
     assert all(math.isnan(x) for x in em.mean_ci95([float("nan")]))
+
+
+def test_fid_of_rotated_gaussians_matches_closed_form() -> None:
+    """Σ1 = R diag(1, 4) Rᵀ, Σ2 = R diag(9, 1) Rᵀ (commuting, not diagonal), means 3 apart:
+    FID = 9 + (1 − 3)² + (2 − 1)² = 14, the rotation does not change it."""
+    c, s = math.cos(0.7), math.sin(0.7)
+    rot = np.array([[c, -s], [s, c]])
+    s1, s2 = rot @ np.diag([1.0, 4.0]) @ rot.T, rot @ np.diag([9.0, 1.0]) @ rot.T
+    got = em.frechet_distance(np.zeros(2), s1, np.array([3.0, 0.0]), s2)
+    assert got == pytest.approx(14.0, abs=1e-9)
+
+
+def test_fid_of_a_shifted_sample_is_the_squared_shift() -> None:
+    """Same sample moved by (1, 2, 2): FID = ‖shift‖² = 9 (covariances identical)."""
+    a = np.random.default_rng(4).standard_normal((50, 3))
+    assert em.fid(a, a + np.array([1.0, 2.0, 2.0])) == pytest.approx(9.0, abs=1e-8)
+
+
+def test_r_precision_hand_case_half_right() -> None:
+    """Pool of 4 on a line: motions 0, 1 find their text first; motions 2, 3 have their texts
+    swapped (each other's text is nearest, own second) → top-1 0.5, top-2 1, top-3 1."""
+    m = np.array([[0.0], [10.0], [20.0], [30.0]])
+    t = np.array([[0.0], [10.0], [26.0], [24.0]])
+    assert np.allclose(em.r_precision(m, t, 4, 3), [0.5, 1.0, 1.0])
+
+
+def test_r_precision_chance_with_a_shuffled_pairing() -> None:
+    """Perfect embeddings with texts permuted: only the fixed points of the permutation hit at
+    top-1 (here 8 of 32 left in place → 0.25)."""
+    m = np.eye(32)
+    perm = np.r_[np.arange(8), np.roll(np.arange(8, 32), 1)]
+    assert em.r_precision(m, m[perm], 32, 1)[0] == pytest.approx(8 / 32)
+
+
+def test_diversity_equals_the_mean_distance_of_its_drawn_pairs() -> None:
+    """Diversity draws two index sets from the generator, without replacement when N ≥ pairs;
+    the mean of those pairs' distances is the value."""
+    emb = np.random.default_rng(5).standard_normal((400, 4))
+    rng = np.random.default_rng(9)
+    first, second = rng.choice(400, 300, replace=False), rng.choice(400, 300, replace=False)
+    want = np.mean([np.linalg.norm(emb[i] - emb[j]) for i, j in zip(first, second, strict=True)])
+    assert em.diversity(emb, 300, np.random.default_rng(9)) == pytest.approx(want)
+
+
+def test_mm_dist_is_euclidean_per_pair() -> None:
+    """3-D pairs at distances 3 (1, 2, 2 apart), 0 and 6 → 3."""
+    m = np.zeros((3, 3))
+    t = np.array([[1.0, 2.0, 2.0], [0.0, 0.0, 0.0], [0.0, 6.0, 0.0]])
+    assert em.mm_dist(m, t) == pytest.approx(3.0)
+
+
+def test_errors_of_a_single_jump() -> None:
+    """One body jumps by 3 mm at frame 2 and stays: MPJPE = 3·(T−2)/(T·K) mm; E_vel counts
+    one 3 mm step over (T−1)·K; E_acc sees +3 then −3 over (T−2)·K."""
+    t, k = 6, 2
+    ref = np.zeros((t, k, 3))
+    pred = ref.copy()
+    pred[2:, 0, 0] = 0.003
+    assert em.mpjpe_mm(pred, ref) == pytest.approx(3.0 * (t - 2) / (t * k))
+    assert em.e_vel_mm_per_frame(pred, ref) == pytest.approx(3.0 / ((t - 1) * k))
+    assert em.e_acc_mm_per_frame2(pred, ref) == pytest.approx(6.0 / ((t - 2) * k))
+
+
+def test_mean_ci95_ignores_nan_repeats() -> None:
+    """[1, NaN, 3]: the NaN repeat is dropped → mean 2, σ = 1, half-width 1.96/√2."""
+    mean, ci = em.mean_ci95([1.0, float("nan"), 3.0])
+    assert mean == pytest.approx(2.0) and ci == pytest.approx(1.96 / math.sqrt(2))

@@ -92,6 +92,26 @@ def test_data_source_switches_to_teacher_rollouts(workspace) -> None:
     assert "physically simulated" in motions.label
 
 
+def test_too_few_physical_clips_fall_back_to_the_kinematic_set(workspace, tmp_path) -> None:
+    """Fewer executable rollouts than min_physical_clips, or no filter at all: every clip's
+    kinematic retarget features, labelled "kinematic fallback" with the reason."""
+    from dataclasses import replace
+
+    from lla_tasks.evaluate.data import choose_source
+
+    root, _ = workspace
+    data = _evaluator_cfg(root).data
+    choice = choose_source(replace(data, min_physical_clips=48))
+    assert choice.source == "retarget" and choice.kind == "kinematic fallback"
+    assert choice.physical_clips == 47 and "fewer than min_physical_clips 48" in choice.reason
+    motions = load_motion_set(replace(data, min_physical_clips=48))
+    assert len(motions) == 48 and motions.kind == "kinematic fallback"  # non-executable too
+    assert "fewer than" in motions.reason
+    none = choose_source(replace(data, filter_dir=str(tmp_path / "absent")))
+    assert none.kind == "kinematic fallback" and "no filter output" in none.reason
+    assert choose_source(data).kind == "physical"  # 47 >= 32
+
+
 def test_stages_write_metrics_tables_plots(workspace) -> None:
     """lla evaluator then lla evaluate: metrics.json, results.md (Table 1/2), plots."""
     from lla_tasks.stages import evaluate, evaluator
@@ -99,6 +119,7 @@ def test_stages_write_metrics_tables_plots(workspace) -> None:
     root, refs = workspace
     rep = evaluator.run(_evaluator_cfg(root))
     assert rep["training_set"] == "teacher_rollouts" and "fallback" in rep["text_backbone"]
+    assert rep["training_set_kind"] == "physical" and "47 executable" in rep["training_set_reason"]
     assert (root / "models" / "evaluator" / "history.csv").read_text().startswith("step,")
     rng = np.random.default_rng(1)
     held = [c for c in refs if not c.endswith(("_0", "_1", "_2", "_3", "_4"))]
@@ -113,13 +134,17 @@ def test_stages_write_metrics_tables_plots(workspace) -> None:
         "rows": [{"key": GROUND_TRUTH, "name": "GT"},
                  {"key": "lla_sft", "name": "LLA-SFT", "motions_dir": str(root / "gen" / "sft")},
                  {"key": "lla_grpo", "name": "LLA-GRPO", "motions_dir": str(root / "nothing"),
-                  "needs": "lla grpo"}]})
+                  "needs": "lla grpo"},
+                 {"key": "tiny", "name": "One prompt", "motions_dir": str(root / "gen" / "one"),
+                  "tables": ["2"]}]})
+    write_motion_set(root / "gen" / "one", ROBOT, samples[:1])
     doc = evaluate.run(cfg)
     on_disk = json.loads((root / "reports" / "metrics.json").read_text())
     info = json.loads((root / "reports" / "evaluation.json").read_text())
     assert on_disk["rows"]["lla_sft"]["fid"]["mean"] == doc["rows"]["lla_sft"]["fid"]["mean"]
     assert "lla_grpo" not in on_disk["rows"] and info["rows"]["lla_grpo"]["status"] == "not_run"
     assert info["evaluator"]["training_set"] == "teacher_rollouts"
+    assert info["evaluator"]["training_set_kind"] == "physical"
     gt, sft = doc["rows"][GROUND_TRUTH], doc["rows"]["lla_sft"]
     assert doc["protocol"]["eval_clips"] == 17 and doc["protocol"]["r_precision_pool_used"] == 17
     assert gt["success_rate"]["mean"] == pytest.approx(17 / 18)
@@ -127,11 +152,14 @@ def test_stages_write_metrics_tables_plots(workspace) -> None:
     assert sft["success_rate"]["mean"] == pytest.approx(0.5, abs=0.06)
     assert gt["r_top3"]["mean"] >= 0.0 and sft["e_acc_mm_per_frame2"]["mean"] > 0
     assert doc["rows"]["lla_grpo"]["status"] == "not_run"
+    assert doc["rows"]["tiny"]["status"] == "failed"  # an honest failure, not numbers
+    assert "1 samples for 1 prompts; need at least 2 prompts" in doc["rows"]["tiny"]["detail"]
     md = (root / "reports" / "results.md").read_text()
     assert "## Table 1" in md and "LLA-GRPO — not run (needs lla grpo)" in md and "**" in md
+    assert "**physical** set" in md and "[physical: teacher rollouts" in md
     for name in ("generation.csv", "physics.csv", "r_precision.csv", "r_precision_fid.png",
                  "evaluator_training.png"):
         assert (root / "reports" / "plots" / name).is_file()
-    assert set(doc["rollout_logs"]) == {GROUND_TRUTH, "lla_sft"}  # MCAPs built from the qpos
+    assert set(doc["rollout_logs"]) == {GROUND_TRUTH, "lla_sft", "tiny"}  # built from the qpos
     for row, files in doc["rollout_logs"].items():
         assert len(files) == 1 and (root / "reports" / "rollouts" / row / files[0]).is_file()

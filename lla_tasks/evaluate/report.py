@@ -60,11 +60,14 @@ def metrics_document(ctx: EvalContext, rows: Sequence[RowResult], sanity: dict,
             "dir": cfg.evaluator_dir, "robot": ev.cfg.data.robot,
             "training_set": ev.meta.get("training_set"),
             "training_set_label": ev.meta.get("training_set_label"),
+            "training_set_kind": ev.meta.get("training_set_kind"),
+            "training_set_reason": ev.meta.get("training_set_reason"),
             "text_backbone": ev.backbone.name, "embed_dim": ev.cfg.embed_dim,
             "motion_encoder": ev.cfg.motion.kind, "loss": ev.cfg.loss,
         },
         "protocol": {
             "splits": list(cfg.splits), "eval_clips": len(ctx.gt), "reference_set": ctx.gt.label,
+            "reference_set_kind": ctx.gt.kind,
             "repeats": cfg.repeats, "r_precision_batch": cfg.r_precision_batch,
             "r_precision_pool_used": ctx.pool, "top_k": cfg.top_k,
             "diversity_pairs": cfg.diversity_pairs, "unit_length": cfg.unit_length,
@@ -113,7 +116,9 @@ def results_markdown(doc: dict, rows: Sequence[RowResult]) -> str:
         "# Results — text to humanoid motion", "",
         f"Robot **{ev['robot']}**. Evaluator (φm {ev['motion_encoder']}, φt = "
         f"{ev['text_backbone']} + trained projection, {ev['loss']} loss, {ev['embed_dim']}-d "
-        f"unit embeddings) trained on **{ev['training_set_label']}**.", "",
+        f"unit embeddings) trained on **{ev['training_set_label']}** — "
+        f"**{ev.get('training_set_kind') or 'unknown'}** set"
+        f"{_reason(ev.get('training_set_reason'))}.", "",
         f"Prompts: captions of the {pr['eval_clips']} clips of splits {', '.join(pr['splits'])};"
         f" FID against {pr['reference_set']} of those clips. Mean ± 95% interval over "
         f"{pr['repeats']} repeats; R-Precision pool {pr['r_precision_pool_used']}{pool_note}, "
@@ -126,6 +131,10 @@ def results_markdown(doc: dict, rows: Sequence[RowResult]) -> str:
         f"{_fmt(sa.get(f'chance_r_top{k}'))}.", "",
     ]
     return "\n".join(lines)
+
+
+def _reason(reason: str | None) -> str:
+    return f" ({reason})" if reason else ""
 
 
 def _fmt(x: float | None) -> str:

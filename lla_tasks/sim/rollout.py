@@ -93,6 +93,9 @@ class EpisodeRecord:
     """``(S, nj)`` actuator torques over the previous control step (N·m)."""
     ref_qpos: np.ndarray
     """``(S, nq)`` reference qpos at each state's frame."""
+    qpos: np.ndarray | None = None
+    """``(S, nq)`` simulated qpos of each state (root position m, root quaternion wxyz,
+    joint angles rad), at the control rate; None in records not built by a rollout."""
 
 
 @dataclass
@@ -139,6 +142,7 @@ def _record_state(env: TrackingEnv, i: int, rec: dict) -> None:
     rec["joint_vel"].append(env.qvel[i, sim.dof_adr].copy())
     rec["joint_torque"].append(env.actuator_force[i].copy())
     rec["ref_qpos"].append(env.lib.qpos[env.lib.starts[env.clip[i]] + env.frame[i]].copy())
+    rec["qpos"].append(env.qpos[i].copy())
 
 
 def _finish_record(rec: dict, dt: float, nj: int) -> EpisodeRecord:
@@ -158,7 +162,7 @@ def _run_batch(sim: SimModel, cfg: SimConfig, refs: Sequence[ReferenceMotion],
     alive, flags = np.ones(n, bool), np.zeros(n, np.int32)
     steps, err, gerr = np.zeros(n, int), np.zeros(n), np.zeros(n)
     recs = [{k: [] for k in ("body_pos", "body_quat", "joint_pos", "joint_vel", "joint_target",
-                             "joint_torque", "ref_qpos")} if r else None for r in record]
+                             "joint_torque", "ref_qpos", "qpos")} if r else None for r in record]
     for i, r in enumerate(recs):
         if r is not None:
             _record_state(env, i, r)

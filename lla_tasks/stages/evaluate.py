@@ -21,7 +21,7 @@ from __future__ import annotations
 import logging
 import shutil
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -164,6 +164,9 @@ def _motion_set_metrics(ctx: EvalContext, row: RowConfig) -> tuple[dict, str]:
     by_clip: dict[str, list[MotionSample]] = {}
     for s in samples:
         by_clip.setdefault(s.clip_id, []).append(s)
+    if len(by_clip) < 2:  # FID, R-Precision and Diversity need two motions at least
+        raise ValueError(f"motion set {row.motions_dir} has {len(samples)} samples for "
+                         f"{len(by_clip)} prompts; need at least 2 prompts")
     feats = {s.sample_id: _sample_features(s, data) for s in samples}
     errs = {s.sample_id: tracking_errors(s.qpos, s.ref_qpos, data.robot, data.menagerie_root)
             for s in samples if s.ref_qpos is not None}
@@ -188,7 +191,7 @@ def evaluate_row(ctx: EvalContext, row: RowConfig) -> RowResult:
         if row.key == GROUND_TRUTH:
             gen = _aggregate(_ground_truth_generation(ctx))
             phys, note = _ground_truth_physics(ctx, ctx.eval_ids)
-            return RowResult(row.key, f"{row.name} [{ctx.gt.label}]", "ok", note,
+            return RowResult(row.key, f"{row.name} [{ctx.gt.kind}: {ctx.gt.label}]", "ok", note,
                              {**gen, **phys}, row.tables, "" if phys else "lla filter")
         if not motion_set_exists(row.motions_dir, robot):
             return RowResult(row.key, row.name, "not_run", row.needs, {}, row.tables)
@@ -218,7 +221,9 @@ def _sanity(ctx: EvalContext) -> dict[str, float]:
 
 def _build_context(cfg: EvaluateConfig) -> EvalContext:
     ev = Evaluator.load(cfg.evaluator_dir, cfg.device)
-    gt = load_motion_set(ev.cfg.data, cfg.splits)
+    # the set the evaluator was trained on (not a fresh ``auto`` choice over fewer splits)
+    data = replace(ev.cfg.data, source=ev.meta.get("training_set") or ev.cfg.data.source)
+    gt = load_motion_set(data, cfg.splits)
     if len(gt) < 2:
         raise ValueError(f"only {len(gt)} evaluation clips in splits {cfg.splits}")
     ref = ev.encode_motions([c.features for c in gt.clips])

@@ -1,8 +1,10 @@
 """Stage ``evaluator``: train the contrastive motion/text encoders → ``models/evaluator/``.
 
-Reads the physical motion set (:func:`lla_tasks.evaluate.data.load_motion_set`: teacher
-rollouts when the filter stored them, else the kinematic retarget, named as such), trains on
-the ``train`` split, validates on ``val``, and writes atomically::
+Reads the physical motion set (:func:`lla_tasks.evaluate.data.load_motion_set`: the teacher
+rollouts of the executable clips when the filter kept at least ``data.min_physical_clips``,
+else the kinematic retarget of every clip — ``training_set_kind`` says ``physical`` or
+``kinematic fallback``, ``training_set_reason`` why), trains on the ``train`` split,
+validates on ``val``, and writes atomically::
 
     <out_dir>/evaluator.pt    checkpoint (weights, normaliser, backbone name, resolved config)
     <out_dir>/config.yaml     the resolved ``evaluator`` block
@@ -57,12 +59,13 @@ def run(cfg: EvaluatorConfig) -> dict:
     motions = load_motion_set(cfg.data)
     train, val = motions.split(["train"]), motions.split(["val"])
     backbone = load_backbone(cfg.text, cfg.device)
-    log.info("evaluator: %d train / %d val clips of %s; text backbone %s", len(train), len(val),
-             motions.label, backbone.name)
+    log.info("evaluator: %d train / %d val clips of %s (%s: %s); text backbone %s", len(train),
+             len(val), motions.label, motions.kind, motions.reason, backbone.name)
     ev, history = train_evaluator(cfg, train, val if len(val) >= 2 else None, backbone)
     final = history[-1] if history else {}
     ev.meta = {
         "training_set": motions.source, "training_set_label": motions.label,
+        "training_set_kind": motions.kind, "training_set_reason": motions.reason,
         "robot": motions.robot, "feature_dim": motions.feature_dim,
         "clips": {s: len(motions.split([s])) for s in ("train", "val", "test")},
         "text_backbone": backbone.name,
