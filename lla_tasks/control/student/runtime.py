@@ -1,0 +1,191 @@
+"""Reference-free token execution: the student drives one robot in MuJoCo from tokens only.
+
+There is no reference motion anywhere in this path: no ``ReferenceLibrary``, no tracking
+goal, no reference-relative termination. The robot starts in the nominal standing pose
+(soles on the floor, at rest); at control step t the student sees s_t, the current token
+position's codes and the phase (:func:`~.policy.token_at`); each token position lasts
+``steps_per_token`` control steps, so S tokens run ``S · steps_per_token`` steps (0.2 s each).
+
+Fall detection without a reference: the anchor (torso) below ``fall_height_fraction`` of its
+standing height, or tilted more than ``fall_tilt_deg`` from upright (from its projected
+gravity), or a non-finite state. The run stops at the first fall.
+
+The physics step is :func:`lla_tasks.sim.env.pd_step`, the one of
+:class:`~lla_tasks.sim.env.TrackingEnv` (PD targets ``q_nominal + scale ⊙ a``,
+``decimation`` physics steps, then kinematics and body velocities), so a student trained
+there meets the same dynamics here (no randomisation).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+from lla_tasks.control.student.policy import StudentPolicy, token_at
+from lla_tasks.sim import observations as obs_terms
+from lla_tasks.sim.env import pd_step
+from lla_tasks.sim.model import SimModel
+from lla_tasks.sim.observations import KinematicState
+from lla_tasks.sim.quat import cross
+from lla_tasks.sim.rollout import EpisodeRecord
+from lla_tasks.sim.terminations import projected_gravity_z
+
+__all__ = ["TokenRollout", "TokenRuntime", "root_relative_mpjpe_mm"]
+
+
+@dataclass
+class TokenRollout:
+    """One token sequence executed (S_t states: the initial one plus one per step survived)."""
+
+    qpos: np.ndarray
+    """``(S_t, nq)`` executed configurations at the control rate."""
+    tracked_pos: np.ndarray
+    """``(S_t, K, 3)`` world positions of the tracked bodies (m)."""
+    fell: bool
+    reason: str
+    """``ok``, ``anchor_height``, ``tilt`` or ``unstable``."""
+    steps: int
+    """Control steps executed (up to the fall)."""
+    planned_steps: int
+    """``S · steps_per_token``."""
+    dt: float
+    """Control period (s)."""
+    record: EpisodeRecord
+    """For :func:`lla_tasks.sim.mcap_log.write_rollout_mcap` (``ref_qpos`` = the executed
+    qpos: there is no reference, the ghost is the robot itself)."""
+
+    @property
+    def duration_s(self) -> float:
+        return self.steps * self.dt
+
+
+class TokenRuntime:
+    """Runs token sequences with a student on ``sim`` (see the module docstring).
+
+    Args:
+        sim: The robot model (the student's training sim config, built once).
+        policy: The student.
+        fall_height_fraction: Fallen below this fraction of the standing anchor height.
+        fall_tilt_deg: Fallen beyond this tilt of the anchor from upright (degrees).
+    """
+
+    def __init__(self, sim: SimModel, policy: StudentPolicy, fall_height_fraction: float = 0.6,
+                 fall_tilt_deg: float = 60.0) -> None:
+        if not 0 < fall_height_fraction < 1 or not 0 < fall_tilt_deg < 180:
+            raise ValueError("`fall_height_fraction` must be in (0, 1), `fall_tilt_deg` in "
+                             "(0, 180)")
+        if policy.num_joints != sim.num_joints:
+            raise ValueError(f"the student has {policy.num_joints} joints, the robot "
+                             f"{sim.num_joints}")
+        self.sim, self.policy = sim, policy
+        self.fall_height_fraction, self.fall_tilt_deg = fall_height_fraction, fall_tilt_deg
+        self.data = mujoco.MjData(sim.model)
+        self.min_cos_tilt = float(np.cos(np.deg2rad(fall_tilt_deg)))
+        self._reset()
+        self.standing_anchor_z = float(self._state().body_pos[0, sim.anchor_index, 2])
+        self.fall_z = fall_height_fraction * self.standing_anchor_z
+
+    def _reset(self) -> None:
+        """Nominal standing pose at rest, lifted out of any floor penetration."""
+        m, d, sim = self.sim.model, self.data, self.sim
+        mujoco.mj_resetData(m, d)
+        d.qpos[:] = sim.nominal_qpos
+        d.ctrl[:] = sim.nominal_q
+        mujoco.mj_forward(m, d)
+        on_floor = (d.contact.geom == sim.floor_geom).any(1) if d.ncon else []
+        if np.any(on_floor):
+            depth = -float(np.min(d.contact.dist[on_floor]))
+            if depth > 1e-3:
+                d.qpos[2] += depth
+                mujoco.mj_forward(m, d)
+
+    def _state(self) -> KinematicState:
+        """Batched (N = 1) robot state of the tracked bodies, as ``TrackingEnv.robot_state``."""
+        d, sim = self.data, self.sim
+        ids = sim.tracked_bodies
+        pos, cvel = d.xpos[ids][None], d.cvel[ids][None]  # (1, K, 3), (1, K, 6)
+        com = d.subtree_com[int(sim.model.body_rootid[sim.root_body])]
+        ang = cvel[:, :, :3]
+        lin = cvel[:, :, 3:] + cross(ang, pos - com)
+        return KinematicState(pos, d.xquat[ids][None], lin, ang,
+                              d.qpos[sim.qpos_adr][None], d.qvel[sim.dof_adr][None])
+
+    def _fall(self, state: KinematicState) -> str:
+        a = self.sim.anchor_index
+        if not (np.all(np.isfinite(self.data.qpos)) and np.all(np.isfinite(self.data.qvel))):
+            return "unstable"
+        if state.body_pos[0, a, 2] < self.fall_z:
+            return "anchor_height"
+        if -float(projected_gravity_z(state.body_quat[0, a])) < self.min_cos_tilt:
+            return "tilt"
+        return "ok"
+
+    def run(self, tokens: np.ndarray) -> TokenRollout:
+        """Execute ``tokens`` ``(S, N)`` from the standing pose; stop at the first fall."""
+        ids_all = np.asarray(tokens, np.int64)
+        if ids_all.ndim != 2 or ids_all.shape[1] != self.policy.num_codebooks or not len(ids_all):
+            raise ValueError(f"tokens must have shape (S >= 1, {self.policy.num_codebooks}), "
+                             f"got {ids_all.shape}")
+        sim, m, d, spt = self.sim, self.sim.model, self.data, self.policy.steps_per_token
+        self._reset()
+        mujoco.mj_kinematics(m, d)
+        mujoco.mj_comPos(m, d)
+        mujoco.mj_comVel(m, d)
+        planned = len(ids_all) * spt
+        last = np.zeros((1, sim.num_joints))
+        rec: dict[str, list] = {k: [] for k in ("body_pos", "body_quat", "joint_pos", "joint_vel",
+                                                "joint_target", "joint_torque", "qpos",
+                                                "tracked")}
+        reason, steps = "ok", 0
+        self._log(rec)
+        for t in range(planned):
+            state = self._state()
+            prop = obs_terms.proprioception(state, sim.root_index, last)  # (1, 6 + 3 nj)
+            pos, phase = token_at(np.array([t]), spt, np.array([len(ids_all)]))
+            a = self.policy.act(prop, ids_all[pos], phase)  # (1, nj)
+            target = sim.nominal_q + sim.action_scale * a[0]
+            pd_step(m, d, target, sim.decimation)
+            last, steps = a, steps + 1
+            rec["joint_target"].append(target)
+            self._log(rec)
+            reason = self._fall(self._state())
+            if reason != "ok":
+                break
+        rec["joint_target"].append(np.full(sim.num_joints, np.nan))
+        arr = {k: np.asarray(v) for k, v in rec.items()}
+        qpos, tracked = arr.pop("qpos"), arr.pop("tracked")
+        record = EpisodeRecord(time=np.arange(len(qpos)) * sim.control_dt, ref_qpos=qpos, **arr)
+        return TokenRollout(qpos, tracked, reason != "ok", reason, steps, planned,
+                            sim.control_dt, record)
+
+    def _log(self, rec: dict) -> None:
+        d, sim = self.data, self.sim
+        rec["body_pos"].append(d.xpos[1:].copy())
+        rec["body_quat"].append(d.xquat[1:].copy())
+        rec["joint_pos"].append(d.qpos[sim.qpos_adr].copy())
+        rec["joint_vel"].append(d.qvel[sim.dof_adr].copy())
+        rec["joint_torque"].append(d.actuator_force.copy())
+        rec["qpos"].append(d.qpos.copy())
+        rec["tracked"].append(d.xpos[sim.tracked_bodies].copy())
+
+
+def root_relative_mpjpe_mm(sim: SimModel, tracked_pos: np.ndarray, ref_qpos: np.ndarray
+                           ) -> float:
+    """Post-hoc root-relative MPJPE (mm) of an execution against a reference qpos.
+
+    ``tracked_pos`` ``(S, K, 3)`` from :class:`TokenRollout`; ``ref_qpos`` ``(T, nq)`` at the
+    same rate; compared over the first ``min(S, T)`` states (evaluation only: the execution
+    itself never saw the reference).
+    """
+    from lla_tasks.sim.reference import forward_kinematics
+
+    n = min(len(tracked_pos), len(ref_qpos))
+    if n == 0:
+        return float("nan")
+    ref, _ = forward_kinematics(sim, ref_qpos[:n], sim.tracked_bodies)  # (n, K, 3)
+    r = sim.root_index
+    own = tracked_pos[:n] - tracked_pos[:n, r:r + 1]
+    tgt = ref - ref[:, r:r + 1]
+    return float(1000.0 * np.mean(np.linalg.norm(own - tgt, axis=-1)))

@@ -1,0 +1,331 @@
+"""The token-driven student: CVAE maths, masking, DAgger schedule and resume, the
+reference-free run-time path, and its Executor."""
+
+from __future__ import annotations
+
+import csv
+import math
+
+import numpy as np
+import pytest
+import torch
+
+from lla_tasks.config import from_mapping
+from lla_tasks.control.student.config import CvaeConfig, MaskConfig, StudentConfig
+from lla_tasks.control.student.dagger import (
+    ClipTokens,
+    beta_schedule,
+    latest_checkpoint,
+    train_student,
+)
+from lla_tasks.control.student.masking import goal_terms, sample_keep_mask
+from lla_tasks.control.student.model import StudentCVAE, gaussian_kl
+from lla_tasks.control.student.policy import (
+    StudentController,
+    load_student,
+    steps_per_token,
+    token_at,
+)
+from lla_tasks.sim.config import TeacherConfig
+
+TINY_TEACHER = {"num_envs": 4, "num_steps_per_env": 8, "iterations": 2, "save_interval": 2,
+                "eval_episodes": 0, "warm_start_steps": 4, "warm_start_epochs": 2,
+                "ppo": {"actor_hidden": [32, 32], "critic_hidden": [32, 32],
+                        "num_mini_batches": 2, "num_learning_epochs": 1}}
+TINY_STUDENT = {"cvae": {"latent_dim": 4, "prior_hidden": [16], "encoder_hidden": [16],
+                         "decoder_hidden": [16]},
+                "dagger": {"iterations": 3, "num_envs": 2, "steps_per_iteration": 12,
+                           "epochs": 1, "batch_size": 8, "eval_clips": 1}}
+N_CB, K, D = 2, 8, 3
+
+
+class KilledError(Exception):
+    """Stands in for the process being killed."""
+
+
+def _model(cfg: CvaeConfig | None = None, nj: int = 5) -> StudentCVAE:
+    torch.manual_seed(0)
+    codebooks = torch.randn(N_CB, K, D)
+    return StudentCVAE(cfg or CvaeConfig(latent_dim=6, prior_hidden=(16,), encoder_hidden=(16,),
+                                         decoder_hidden=(16,)), 6 + 3 * nj, nj, nj, codebooks,
+                       N_CB, K)
+
+
+# ---------------------------------------------------------------------- CVAE maths
+def test_kl_matches_the_closed_form_of_two_gaussians() -> None:
+    """KL(N(1, 1) ‖ N(0, 2²)) = ln 2 + (1 + 1) / 8 − 1/2, summed over independent dims."""
+    expected = math.log(2.0) + 2.0 / 8.0 - 0.5
+    mu_q, ls_q = torch.tensor([[1.0, 1.0]]), torch.zeros(1, 2)
+    mu_p, ls_p = torch.zeros(1, 2), torch.full((1, 2), math.log(2.0))
+    assert gaussian_kl(mu_q, ls_q, mu_p, ls_p).item() == pytest.approx(2 * expected, rel=1e-6)
+    assert gaussian_kl(mu_p, ls_p, mu_p, ls_p).item() == pytest.approx(0.0, abs=1e-7)
+
+
+def test_kl_agrees_with_a_monte_carlo_estimate() -> None:
+    """E_q[log q − log p] over 200k samples matches the closed form within 2%."""
+    g = torch.Generator().manual_seed(0)
+    mu_q, ls_q = torch.tensor([0.3, -1.0]), torch.tensor([-0.5, 0.2])
+    mu_p, ls_p = torch.tensor([0.0, 0.5]), torch.tensor([0.1, -0.3])
+    x = mu_q + torch.exp(ls_q) * torch.randn(200_000, 2, generator=g)
+    q = torch.distributions.Normal(mu_q, torch.exp(ls_q))
+    p = torch.distributions.Normal(mu_p, torch.exp(ls_p))
+    mc = (q.log_prob(x) - p.log_prob(x)).sum(-1).mean().item()
+    assert gaussian_kl(mu_q, ls_q, mu_p, ls_p).item() == pytest.approx(mc, rel=0.02)
+
+
+def test_cvae_shapes_and_residual_encoder_mean() -> None:
+    """Outputs have the documented shapes; E's mean is the prior's plus the residual."""
+    m, nj, b = _model(), 5, 7
+    prop, goal = torch.randn(b, 6 + 3 * nj), torch.randn(b, 2 * nj + 9)
+    ids, phase = torch.randint(0, K, (b, N_CB)), torch.rand(b)
+    keep = sample_keep_mask(b, nj, MaskConfig())
+    out = m(prop, goal, keep, ids, phase, noise=torch.zeros(b, 6))
+    assert out["action"].shape == (b, nj) and out["kl"].shape == (b,)
+    s, g = m.normalise(prop, goal)
+    mu_r, _ = m.encoder_dist(s, g)
+    torch.testing.assert_close(out["mu_enc"], out["mu_prior"] + mu_r)
+    assert torch.all(out["kl"] >= 0)
+    expected = gaussian_kl(out["mu_enc"], out["log_std_enc"], out["mu_prior"],
+                           out["log_std_prior"])
+    torch.testing.assert_close(out["kl"], expected)
+
+
+def test_codebook_embedding_is_the_frozen_code_vectors() -> None:
+    """The token embedding of ids (i, j) is codebook_0[i] ‖ codebook_1[j], not trained."""
+    m = _model()
+    ids = torch.tensor([[3, 5], [0, 7]])
+    emb = m.embed_tokens(ids)
+    torch.testing.assert_close(emb[0], torch.cat([m.codebooks[0, 3], m.codebooks[1, 5]]))
+    assert not any(p is m.codebooks for p in m.parameters())
+    with pytest.raises(ValueError, match="token ids"):
+        m.embed_tokens(torch.tensor([[K, 0]]))
+
+
+def test_learned_embedding_variant_builds() -> None:
+    """``token_embedding: learned`` gives a trainable table of N·K rows."""
+    cfg = CvaeConfig(latent_dim=4, prior_hidden=(8,), encoder_hidden=(8,), decoder_hidden=(8,),
+                     token_embedding="learned", learned_embedding_dim=5)
+    m = StudentCVAE(cfg, 21, 5, 5, None, N_CB, K)
+    assert m.embedding.weight.shape == (N_CB * K, 5)
+    assert m.embed_tokens(torch.tensor([[1, 2]])).shape == (1, N_CB * 5)
+
+
+def test_tokens_only_action_never_reads_the_goal() -> None:
+    """A fully masked goal that is NaN gives the same finite action as no goal at all."""
+    m, nj, b = _model(), 5, 4
+    prop, ids, phase = torch.randn(b, 6 + 3 * nj), torch.randint(0, K, (b, N_CB)), torch.rand(b)
+    s, _ = m.normalise(prop, None)
+    nan_goal = torch.full((b, 2 * nj + 9), float("nan"))
+    gv = m.g_vocab(nan_goal, torch.zeros(b, 2 * nj + 9), ids, phase)
+    mu, _ = m.prior_dist(s, gv)
+    a_nan = m.decoder(torch.cat([s, mu], -1))
+    a = m.act(prop, ids, phase)
+    assert torch.all(torch.isfinite(a))
+    torch.testing.assert_close(a_nan, a)
+
+
+# ---------------------------------------------------------------------- masking
+def test_mask_rates_match_the_configured_probabilities() -> None:
+    """Keep rate per dim (1−p_tok)(1−p_term)(1−p_dim); whole-goal and whole-term rates."""
+    cfg, nj, n = MaskConfig(tokens_only_prob=0.3, term_prob=0.2, dim_prob=0.1), 4, 100_000
+    keep = sample_keep_mask(n, nj, cfg, torch.Generator().manual_seed(1)).numpy()
+    terms = goal_terms(nj)
+    assert keep.shape == (n, 2 * nj + 9) and set(np.unique(keep)) <= {0.0, 1.0}
+    p_keep = 0.7 * 0.8 * 0.9
+    tol = 5 * math.sqrt(p_keep * (1 - p_keep) / n)
+    assert np.abs(keep.mean(0) - p_keep).max() < tol
+    w = terms["root_pos"].stop - terms["root_pos"].start  # 3
+    p_term_gone = 0.3 + 0.7 * (0.2 + 0.8 * 0.1 ** w)
+    gone = (keep[:, terms["root_pos"]] == 0).all(1).mean()
+    assert abs(gone - p_term_gone) < 5 * math.sqrt(p_term_gone * (1 - p_term_gone) / n)
+    p_all = 0.3 + 0.7 * np.prod([0.2 + 0.8 * 0.1 ** (s.stop - s.start) for s in terms.values()])
+    assert abs((keep == 0).all(1).mean() - p_all) < 5 * math.sqrt(p_all * (1 - p_all) / n)
+
+
+def test_mask_config_checks_its_range() -> None:
+    """A probability outside [0, 1] is refused with the allowed range."""
+    with pytest.raises(ValueError, match=r"`term_prob` must be in the range \[0, 1\]"):
+        MaskConfig(term_prob=1.5)
+
+
+# ---------------------------------------------------------------------- DAgger schedule, timing
+def test_beta_schedule_decays_geometrically_to_its_floor() -> None:
+    """β_i = β_0 · decay^i, never below β_min; β_0 = 1 is pure teacher data."""
+    cfg = from_mapping(StudentConfig, {"dagger": {"beta_start": 1.0, "beta_decay": 0.5,
+                                                  "beta_min": 0.1}}).dagger
+    betas = [beta_schedule(cfg, i) for i in range(6)]
+    assert betas[:4] == [1.0, 0.5, 0.25, 0.125]
+    assert betas[4:] == [0.1, 0.1]
+    assert all(a >= b for a, b in zip(betas, betas[1:], strict=False))
+
+
+def test_token_timing_covers_ten_control_steps_per_token() -> None:
+    """0.2 s tokens at 50 Hz: 10 steps each; the last token is held past the end."""
+    assert steps_per_token(4 / 20.0, 0.02) == 10
+    pos, phase = token_at(np.array([0, 8, 9, 19, 200]), 10, np.array([3, 3, 3, 3, 3]))
+    np.testing.assert_array_equal(pos, [0, 0, 1, 2, 2])
+    np.testing.assert_allclose(phase, [0.1, 0.9, 0.0, 0.0, 0.1])
+    with pytest.raises(ValueError, match="whole number"):
+        steps_per_token(0.25, 0.02)
+
+
+# ---------------------------------------------------------------------- with physics
+@pytest.fixture(scope="module")
+def sim(menagerie_root):
+    from lla_tasks.sim.model import build_sim_model
+
+    return build_sim_model(TeacherConfig().sim)
+
+
+@pytest.fixture(scope="module")
+def clips(sim):
+    from lla_tasks.sim.reference import arm_wave_qpos, standing_qpos
+
+    return [("stand", standing_qpos(sim, 1.0)), ("wave", arm_wave_qpos(sim, 1.0))]
+
+
+@pytest.fixture(scope="module")
+def clip_tokens(clips):
+    rng = np.random.default_rng(0)
+    s = len(clips[0][1]) // 10 + 1
+    return ClipTokens(tuple(rng.integers(0, K, (s, N_CB)) for _ in clips),
+                      tuple(rng.integers(0, K, (s, N_CB)) for _ in clips))
+
+
+@pytest.fixture(scope="module")
+def teacher_path(tmp_path_factory, clips):
+    from lla_tasks.sim.teacher import train_teacher
+
+    out = tmp_path_factory.mktemp("teacher")
+    train_teacher(from_mapping(TeacherConfig, TINY_TEACHER), clips, out, progress=False)
+    return out / "policy.pt"
+
+
+@pytest.fixture(scope="module")
+def codebooks():
+    return torch.randn(N_CB, K, D, generator=torch.Generator().manual_seed(0))
+
+
+@pytest.fixture(scope="module")
+def student_dir(tmp_path_factory, teacher_path, clips, clip_tokens, codebooks):
+    """A tiny trained student under ``<root>/unitree_g1/``."""
+    root = tmp_path_factory.mktemp("student")
+    cfg = from_mapping(StudentConfig, {**TINY_STUDENT, "dagger": {**TINY_STUDENT["dagger"],
+                                                                 "iterations": 1}})
+    train_student(cfg, teacher_path, clips, clip_tokens, codebooks, 0.2, root / "unitree_g1")
+    return root
+
+
+def test_dagger_resume_continues_exactly_where_it_was_killed(tmp_path, teacher_path, clips,
+                                                             clip_tokens, codebooks) -> None:
+    """Killed after iteration 2 of 3, a rerun resumes at 2 and ends with the same weights as an
+    uninterrupted run; the curves hold each iteration once."""
+    cfg = from_mapping(StudentConfig, TINY_STUDENT)
+
+    def kill_at_2(done: int) -> None:
+        if done == 2:
+            raise KilledError
+
+    with pytest.raises(KilledError):
+        train_student(cfg, teacher_path, clips, clip_tokens, codebooks, 0.2, tmp_path / "a",
+                      on_iteration=kill_at_2)
+    assert latest_checkpoint(tmp_path / "a").name == "iter_0001.pt"
+    resumed = train_student(cfg, teacher_path, clips, clip_tokens, codebooks, 0.2, tmp_path / "a")
+    assert resumed["start_iteration"] == 2 and resumed["iterations"] == 3
+    with open(tmp_path / "a" / "curves.csv") as fh:
+        rows = list(csv.DictReader(fh))
+    assert [int(r["iteration"]) for r in rows] == [0, 1, 2]
+    assert [float(r["beta"]) for r in rows] == [1.0, 0.5, 0.25]
+    train_student(cfg, teacher_path, clips, clip_tokens, codebooks, 0.2, tmp_path / "b")
+    a = torch.load(tmp_path / "a" / "policy.pt", weights_only=False)["model"]
+    b = torch.load(tmp_path / "b" / "policy.pt", weights_only=False)["model"]
+    for k in b:
+        torch.testing.assert_close(a[k], b[k], rtol=0, atol=0)
+
+
+def test_controller_tokens_mode_ignores_a_poisoned_reference(sim, student_dir, clips,
+                                                              clip_tokens) -> None:
+    """In TrackingEnv, tokens-only actions are identical when every goal column is NaN."""
+    from lla_tasks.sim.env import TrackingEnv
+    from lla_tasks.sim.reference import ReferenceMotion
+
+    policy = load_student(student_dir / "unitree_g1" / "policy.pt")
+    refs = [ReferenceMotion.from_qpos(sim, q, 50.0, c) for c, q in clips]
+    env = TrackingEnv(sim, policy.sim_config, refs, 2, auto_reset=False)
+    env.reset_envs([0, 1], clips=[0, 1], frames=[0, 3], noise=False)
+    obs = env.observations()
+    poisoned = {"policy": obs["policy"].copy()}
+    poisoned["policy"][:, policy.prop_dim:] = np.nan
+    ctrl = StudentController(policy, clip_tokens.robot, "tokens")
+    a, b = ctrl(obs, env), ctrl(poisoned, env)
+    assert np.all(np.isfinite(b))
+    np.testing.assert_array_equal(a, b)
+    unmasked = StudentController(policy, clip_tokens.robot, "unmasked")(obs, env)
+    assert unmasked.shape == a.shape and not np.array_equal(unmasked, a)
+
+
+def test_runtime_executes_tokens_without_any_reference(sim, student_dir, monkeypatch) -> None:
+    """With every way of building a reference made to fail, the student still executes the
+    tokens: S tokens run 10·S steps (or stop at a fall), and the log writes as MCAP."""
+    import lla_tasks.sim.env as env_mod
+    import lla_tasks.sim.reference as ref_mod
+    from lla_tasks.control.student.executor import StudentExecutor
+    from lla_tasks.lla.command import ExecutionResult
+    from lla_tasks.sim.mcap_log import write_rollout_mcap
+
+    def forbidden(*args, **kwargs):
+        raise AssertionError("the run-time path built or read a reference")
+
+    monkeypatch.setattr(env_mod.ReferenceLibrary, "__init__", forbidden)
+    monkeypatch.setattr(ref_mod.ReferenceMotion, "from_qpos", forbidden)
+    monkeypatch.setattr(ref_mod, "load_reference", forbidden)
+    ex = StudentExecutor(student_dir)
+    tokens = np.random.default_rng(1).integers(0, K, (4, N_CB))
+    res = ex.execute_tokens(tokens, "unitree_g1", seed=3)
+    assert isinstance(res, ExecutionResult)
+    assert res.executor.startswith("student (tokens only")
+    assert res.reference_qpos.shape == (0, sim.model.nq) and math.isnan(res.tracking_error_mm)
+    steps = len(res.qpos) - 1
+    assert res.qpos.shape[1] == sim.model.nq and 1 <= steps <= 40
+    assert steps == 40 or res.fell
+    assert res.duration_s == pytest.approx(steps * 0.02)
+    assert res.details["steps_per_token"] == 10 and res.details["seed"] == 3
+    monkeypatch.undo()
+    path = write_rollout_mcap(student_dir / "run.mcap", res.sim, res.record,
+                              {"clip_id": "command", "controller": res.executor})
+    assert path.stat().st_size > 0
+
+
+def test_runtime_fall_detection_without_a_reference(sim, student_dir) -> None:
+    """Standing is not a fall; a torso low over the floor or lying on its side is."""
+    import mujoco
+
+    from lla_tasks.control.student.runtime import TokenRuntime
+
+    rt = TokenRuntime(sim, load_student(student_dir / "unitree_g1" / "policy.pt"), 0.6, 60.0)
+    rt._reset()
+    assert rt._fall(rt._state()) == "ok"
+    rt.data.qpos[2] = 0.3 * sim.nominal_qpos[2]
+    mujoco.mj_kinematics(sim.model, rt.data)
+    assert rt._fall(rt._state()) == "anchor_height"
+    rt._reset()
+    rt.data.qpos[2] += 1.0  # high enough that only the tilt can fire
+    rt.data.qpos[3:7] = [math.cos(math.pi / 4), math.sin(math.pi / 4), 0.0, 0.0]  # 90° roll
+    mujoco.mj_kinematics(sim.model, rt.data)
+    assert rt._fall(rt._state()) == "tilt"
+
+
+def test_make_executor_prefers_a_trained_student(tmp_path, student_dir, monkeypatch) -> None:
+    """With ``<student_dir>/<robot>/policy.pt`` the command runs the student; without, the
+    decode-then-track executor."""
+    import lla_tasks.tokenizer.tokens as tok_mod
+    from lla_tasks.control.student.executor import StudentExecutor
+    from lla_tasks.lla.command import DecodeExecutor, make_executor
+    from lla_tasks.lla.config import CommandConfig
+
+    monkeypatch.setattr(tok_mod, "load_tokenizer", lambda *a, **k: object())
+    with_student = make_executor(CommandConfig(student_dir=str(student_dir)))
+    assert isinstance(with_student, StudentExecutor)
+    assert isinstance(with_student.fallback, DecodeExecutor)
+    assert isinstance(make_executor(CommandConfig(student_dir=str(tmp_path / "none"))),
+                      DecodeExecutor)
