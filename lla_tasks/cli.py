@@ -7,6 +7,13 @@ key.sub=value`` overrides, validates the block into its frozen config, and calls
     lla ingest                                   # the embedded synthetic data
     lla ingest --set ingest.bvh.enabled=true --set ingest.bvh.paths=[../shared/mocap/cmu_bvh]
     lla bench ingest                             # JSON figures
+    lla --params params-paper.yaml tokenizer     # another parameter file (also after the stage)
+
+Data-parallel training stages (``tokenizer``, ``tokenizer-ablations``, ``sft``) run under
+torchrun, one process per GPU (or CPU process, gloo); rank 0 alone writes and prints::
+
+    lla tokenizer --nproc 2                      # re-executes itself under torch.distributed.run
+    torchrun --standalone --nproc_per_node=2 -m lla_tasks.cli tokenizer     # the same
 """
 
 from __future__ import annotations
@@ -16,6 +23,7 @@ import importlib
 import json
 import logging
 import os
+import subprocess
 import sys
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -41,6 +49,8 @@ class StageEntry:
     config_ref: str
     run_ref: str
     help: str
+    distributed: bool = False
+    """Whether the stage trains data-parallel under torchrun (``--nproc``)."""
 
     def config(self) -> type:
         return _load(self.config_ref)
@@ -72,12 +82,23 @@ STAGES: dict[str, StageEntry] = {
                            "(kinematic | transformers | openai)"),
     "tokenizer": StageEntry("tokenizer", "lla_tasks.tokenizer.config:TokenizerConfig",
                             "lla_tasks.stages.tokenizer:run",
-                            "human + robot features -> unified motion tokens (dual VQ-VAE)"),
+                            "human + robot features -> unified motion tokens (dual VQ-VAE)",
+                            distributed=True),
     "tokenizer-ablations": StageEntry("tokenizer", "lla_tasks.tokenizer.config:TokenizerConfig",
                                       "lla_tasks.stages.tokenizer:run_ablations",
-                                      "tokenizer ablations: one codebook, no cross loss"),
+                                      "tokenizer ablations: one codebook, no cross loss",
+                                      distributed=True),
+    "student": StageEntry("student", "lla_tasks.control.student.config:StudentConfig",
+                          "lla_tasks.stages.student:run",
+                          "teacher + tokens -> token-driven CVAE student (DAgger) + comparison"),
     "sft": StageEntry("sft", "lla_tasks.lla.config:SftConfig", "lla_tasks.stages.sft:run",
-                      "captions + CoT + human tokens -> SFT language-action model"),
+                      "captions + CoT + human tokens -> SFT language-action model",
+                      distributed=True),
+    "grpo": StageEntry("grpo", "lla_tasks.lla.grpo.config:GrpoConfig", "lla_tasks.stages.grpo:run",
+                       "SFT model -> GRPO with physics feedback (r_format + r_dist + r_track)"),
+    "grpo-table": StageEntry("grpo", "lla_tasks.lla.grpo.config:GrpoConfig",
+                             "lla_tasks.stages.grpo:run_table",
+                             "Table 2 (ablations) from the grpo variants' held-out reports"),
     "evaluator": StageEntry("evaluator", "lla_tasks.evaluate.config:EvaluatorConfig",
                             "lla_tasks.stages.evaluator:run",
                             "train the motion/text evaluator -> models/evaluator"),
@@ -93,6 +114,7 @@ BENCHES: dict[str, str] = {
     "render": "lla_tasks.render.bench:bench_render_cli",
     "tokenizer": "lla_tasks.tokenizer.bench:bench_tokenizer_cli",
     "sim": "lla_tasks.sim.bench:bench_sim_from_args",
+    "grpo": "lla_tasks.lla.grpo.bench:bench_grpo_cli",
 }
 
 
@@ -104,7 +126,8 @@ def stage_config(stage: str, params_path: str, overrides: list[str]):
 
 
 def _add_common(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--params", default="params.yaml", help="parameter file (default: %(default)s)")
+    p.add_argument("--params", default=argparse.SUPPRESS,
+                   help="parameter file, e.g. params-paper.yaml (default: params.yaml)")
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                    help="override a parameter, e.g. ingest.synthetic.num_clips=8 (repeatable)")
     p.add_argument("-v", "--verbose", action="store_true", help="debug logging")
@@ -116,9 +139,16 @@ def build_parser() -> argparse.ArgumentParser:
         description="humanoid-lla: free-form language to executable humanoid motion. "
         "Each subcommand runs one pipeline stage from params.yaml.",
     )
+    parser.add_argument("--params", default="params.yaml",
+                        help="parameter file for every subcommand (default: %(default)s)")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     for name, entry in STAGES.items():
-        _add_common(sub.add_parser(name, help=entry.help, description=entry.help))
+        stage = sub.add_parser(name, help=entry.help, description=entry.help)
+        _add_common(stage)
+        if entry.distributed:
+            stage.add_argument("--nproc", type=int, default=1, metavar="W",
+                               help="data-parallel processes: re-run under torchrun with W "
+                               "processes (one per GPU; gloo on CPU). Default: %(default)s")
     bench = sub.add_parser("bench", help="benchmark a stage and print JSON figures")
     bench.add_argument("stage", choices=sorted(BENCHES), help="what to benchmark")
     bench.add_argument("--repeats", type=int, default=3, help="repeats (median reported)")
@@ -174,12 +204,34 @@ def _plot_retarget(args: argparse.Namespace) -> str:
                                    title=f"{args.robot} {rec.clip_id} frame {frame}"))
 
 
+def _torchrun(argv: list[str], nproc: int) -> int:
+    """Re-execute ``lla <argv>`` (without ``--nproc``) under ``torch.distributed.run``."""
+    rest, skip = [], False
+    for a in argv:
+        if skip:
+            skip = False
+        elif a == "--nproc":
+            skip = True
+        elif not a.startswith("--nproc="):
+            rest.append(a)
+    cmd = [sys.executable, "-m", "torch.distributed.run", "--standalone",
+           f"--nproc_per_node={nproc}", "-m", "lla_tasks.cli", *rest]
+    logging.getLogger(__name__).info("launching %s", " ".join(cmd))
+    return subprocess.call(cmd)
+
+
+def _is_rank_zero() -> bool:
+    return os.environ.get("RANK", "0") == "0"
+
+
 def main(argv: list[str] | None = None) -> int:
     # MuJoCo picks its GL backend at first import; off-screen rendering needs EGL.
     os.environ.setdefault("MUJOCO_GL", "egl")
+    argv = sys.argv[1:] if argv is None else list(argv)
     args = build_parser().parse_args(argv)
-    logging.basicConfig(level=logging.DEBUG if args.verbose else logging.INFO,
-                        format="%(levelname)s %(name)s: %(message)s")
+    level = logging.DEBUG if args.verbose else logging.INFO
+    logging.basicConfig(level=level if _is_rank_zero() else max(level, logging.WARNING),
+                        format="%(levelname)s %(name)s: %(message)s")  # ranks > 0: warnings
     try:
         if args.command == "bench":
             print(json.dumps(_run_bench(args), indent=2, sort_keys=True))
@@ -206,10 +258,19 @@ def main(argv: list[str] | None = None) -> int:
         if args.command == "plot-retarget":
             print(_plot_retarget(args))
             return 0
-        cfg = stage_config(args.command, args.params, args.overrides)
-        report = STAGES[args.command].run()(cfg)
-        summary = {k: v for k, v in report.items() if not isinstance(v, list)}
-        print(json.dumps(summary, indent=2, sort_keys=True))
+        entry = STAGES[args.command]
+        world = int(os.environ.get("WORLD_SIZE", "1"))
+        if world > 1 and not entry.distributed:
+            raise LlaError(f"stage {args.command!r} does not run under torchrun (WORLD_SIZE="
+                           f"{world}); data-parallel stages: "
+                           f"{sorted(n for n, e in STAGES.items() if e.distributed)}")
+        cfg = stage_config(args.command, args.params, args.overrides)  # validate first
+        if getattr(args, "nproc", 1) > 1 and world == 1:
+            return _torchrun(argv, args.nproc)
+        report = entry.run()(cfg)
+        if _is_rank_zero():
+            summary = {k: v for k, v in report.items() if not isinstance(v, list)}
+            print(json.dumps(summary, indent=2, sort_keys=True))
         return 0
     except LlaError as exc:
         print(f"lla {args.command}: error: {exc}", file=sys.stderr)

@@ -1,8 +1,9 @@
 """End-to-end smoke run: ``dvc repro`` of the whole pipeline in a scratch copy of the repo.
 
 Small params (few clips, tiny budgets) so it fits in `make test`; it checks that every stage
-runs from a clean checkout, that a second ``dvc repro`` is a no-op, and that changing one
-ingest param that does not change its outputs reruns ingest only.
+runs from a clean checkout, that ``dvc metrics show`` lists the evaluation metrics, that a
+second ``dvc repro`` is a no-op, and that changing one ingest param that does not change its
+outputs reruns ingest only.
 """
 
 from __future__ import annotations
@@ -33,12 +34,41 @@ SMOKE = {
     ("tokenizer", "steps"): 12,
     ("tokenizer", "batch_size"): 8,
     ("tokenizer", "kmeans_init"): False,
+    ("student", "dagger", "iterations"): 2,
+    ("student", "dagger", "num_envs"): 2,
+    ("student", "dagger", "steps_per_iteration"): 10,
+    ("student", "dagger", "epochs"): 1,
+    ("student", "dagger", "batch_size"): 32,
+    ("student", "dagger", "eval_clips"): 1,
+    ("student", "cvae", "prior_hidden"): [32],
+    ("student", "cvae", "encoder_hidden"): [32],
+    ("student", "cvae", "decoder_hidden"): [32],
+    ("student", "eval_max_clips"): 2,
+    ("student", "log_rollouts"): 1,
     ("sft", "steps"): 8,
     ("sft", "eval_every"): 4,
     ("sft", "checkpoint_every"): 4,
     ("sft", "eval_max_prompts"): 2,
     ("sft", "eval_samples"): 1,
     ("sft", "generation", "max_new_tokens"): 64,
+    ("evaluator", "steps"): 4,
+    ("evaluator", "batch_size"): 4,
+    ("evaluator", "log_every"): 2,
+    ("evaluator", "embed_dim"): 16,
+    ("evaluator", "motion", "hidden"): 16,
+    ("evaluator", "motion", "gru_hidden"): 16,
+    ("evaluate", "splits"): ["train", "val", "test"],  # 6 clips: val/test alone may be empty
+    ("grpo", "steps"): 1,
+    ("grpo", "prompts_per_step"): 1,
+    ("grpo", "num_generations"): 2,
+    ("grpo", "num_iterations"): 1,
+    ("grpo", "max_new_tokens"): 64,
+    ("grpo", "workers"): 0,  # in-process physics: a spawned worker costs ~10 s of imports
+    ("grpo", "eval", "splits"): ["train", "val", "test"],
+    ("grpo", "eval", "max_prompts"): 1,
+    ("grpo", "eval", "samples"): 1,
+    ("evaluate", "repeats"): 2,
+    ("evaluate", "mcap_prompts"): 1,
 }
 
 
@@ -94,6 +124,11 @@ def test_dvc_repro_end_to_end(tmp_path) -> None:
     for name in stages:
         assert f"Running stage '{name}'" in first, first
     assert (repo / "data" / "ingest" / "clips.parquet").exists()
+
+    metrics = _run(["dvc", "metrics", "show"], repo)
+    assert "reports/metrics.json" in metrics and "rows.ground_truth.fid.mean" in metrics, metrics
+    results = (repo / "reports" / "results.md").read_text()
+    assert "## Table 1" in results and "Physical reference (ground truth)" in results
 
     second = _run(["dvc", "repro"], repo)
     assert "Running stage" not in second, second

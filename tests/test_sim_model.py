@@ -15,7 +15,8 @@ from lla_tasks.sim.model import build_sim_model
 
 @pytest.fixture(scope="module")
 def g1(menagerie_root):
-    return build_sim_model(SimConfig())
+    """The G1 at BeyondMimic's 10 Hz (our default is 20 Hz; the recipe is the same)."""
+    return build_sim_model(SimConfig(pd=PDConfig(natural_frequency_hz=10.0)))
 
 
 def _joint(sim, name: str) -> int:
@@ -98,3 +99,22 @@ def test_booster_t1_builds_with_its_floor(menagerie_root) -> None:
     assert sim.model.nu == sim.num_joints == 21
     assert sim.model.geom(sim.floor_geom).name == "floor"
     assert sim.foot_geoms.any() and sim.contact_ok_geoms[sim.floor_geom]
+
+
+def test_self_collisions_switch(menagerie_root) -> None:
+    """Off (default): robot geoms pair with the floor only; on: robot–robot pairs exist too."""
+    def pairs(sim):
+        m = sim.model
+        robot = [g for g in range(m.ngeom) if (m.geom_contype[g] or m.geom_conaffinity[g])
+                 and g != sim.floor_geom]
+        def collide(a, b):
+            return bool(m.geom_contype[a] & m.geom_conaffinity[b]
+                        or m.geom_contype[b] & m.geom_conaffinity[a])
+        same = sum(collide(a, b) for i, a in enumerate(robot) for b in robot[i + 1:])
+        floor = sum(collide(a, sim.floor_geom) for a in robot)
+        return same, floor, len(robot)
+
+    same, floor, n = pairs(build_sim_model(SimConfig()))
+    assert same == 0 and floor == n > 0
+    same_on, floor_on, _ = pairs(build_sim_model(SimConfig(self_collisions=True)))
+    assert same_on > 0 and floor_on == n

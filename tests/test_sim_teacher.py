@@ -107,3 +107,34 @@ def test_adaptive_sampler_favours_failing_bins(sim, clips) -> None:
     assert w.sum() == pytest.approx(1.0)
     assert w[1] > w[0] > uniform[0] * 0.1 - 1e-12
     assert w[3] == pytest.approx(0.1 / lib.num_bins)  # an untouched bin of the other clip
+
+
+def test_reference_skip_actor_starts_at_open_loop_replay(menagerie_root) -> None:
+    """A fresh reference-skip actor outputs ≈ (q̂_{t+1} − q_nominal) / scale, the PD-replay
+    action computed independently from the environment's reference library."""
+    import torch
+    from rsl_rl.utils import resolve_class
+    from tensordict import TensorDict
+
+    from lla_tasks.config import from_mapping
+    from lla_tasks.sim.config import SimConfig, TeacherConfig
+    from lla_tasks.sim.env import TrackingEnv
+    from lla_tasks.sim.model import build_sim_model
+    from lla_tasks.sim.reference import ReferenceMotion, arm_wave_qpos
+    from lla_tasks.sim.teacher import actor_class_cfg, actor_skip_kwargs
+
+    sim_cfg = from_mapping(SimConfig, {"randomization": {"enabled": False}})
+    sim = build_sim_model(sim_cfg)
+    ref = ReferenceMotion.from_qpos(sim, arm_wave_qpos(sim, seconds=2.0), 50.0, "wave")
+    env = TrackingEnv(sim, sim_cfg, [ref], 4, seed=0)
+    obs = env.reset()
+    nxt = np.minimum(env.frame + 1, ref.num_frames - 1)
+    replay = (env.lib.joint_pos[nxt] - sim.nominal_q) / sim.action_scale  # (4, nj)
+    td = TensorDict({"policy": torch.from_numpy(obs["policy"])}, batch_size=[4])
+    cls, kwargs = resolve_class(actor_class_cfg(TeacherConfig().ppo, actor_skip_kwargs(sim)))
+    actor = cls(td, {"actor": ["policy"]}, "actor", sim.num_joints, **kwargs)
+    with torch.no_grad():
+        out = actor(td).numpy()
+    scale = np.abs(replay).max()
+    assert np.abs(out - replay).max() < 0.05 * scale
+    assert np.abs(out).max() > 0.5 * scale  # the replay term dominates, not the MLP

@@ -15,8 +15,9 @@ The pipeline (the product, see ARCHITECTURE.md):
 
 Executors, in order of preference (every output names the one that ran):
 
-- the token-driven student controller (issue 7) — not available yet; the lead plugs it into
-  :func:`make_executor`;
+- :class:`~lla_tasks.control.student.executor.StudentExecutor` when a student is trained
+  (``<student_dir>/<robot>/policy.pt``): the tokens drive the student in MuJoCo with no
+  reference at all; the decoded reference is computed afterwards for the reported error only;
 - :class:`DecodeExecutor` with a trained teacher (``<teacher_dir>/<robot>/policy.pt``):
   tokens → decoded robot reference → tracked by the teacher in MuJoCo ("decode-then-track");
 - :class:`DecodeExecutor` without one: a kinematic replay of the decoded reference
@@ -216,10 +217,16 @@ class DecodeExecutor:
 
 
 def make_executor(cfg: CommandConfig, device: str = "cpu") -> Executor:
-    """The best available executor (the student controller plugs in here when it lands)."""
+    """The best available executor: the token-driven student when one is trained under
+    ``cfg.student_dir`` (decode-then-track / kinematic replay for robots without one), else
+    :class:`DecodeExecutor`."""
+    from lla_tasks.control.student.executor import StudentExecutor
     from lla_tasks.tokenizer.tokens import load_tokenizer
 
-    return DecodeExecutor(load_tokenizer(cfg.tokenizer_model_dir, device=device), cfg)
+    decode = DecodeExecutor(load_tokenizer(cfg.tokenizer_model_dir, device=device), cfg)
+    if any(Path(cfg.student_dir).glob("*/policy.pt")):
+        return StudentExecutor(cfg.student_dir, reference_fn=decode.reference, fallback=decode)
+    return decode
 
 
 @dataclass

@@ -128,7 +128,7 @@ def generate_batch(lla: LanguageActionModel, prompts: Sequence[str], samples: in
         pad_token_id=lla.tokenizer.pad_token_id, eos_token_id=lla.vocab.eos, **sampling)
     gen = out[:, ids.shape[1]:].tolist()  # (len(prompts)·samples, ≤ max_new_tokens)
     n, k = lla.vocab.num_codebooks, lla.vocab.codebook_size
-    parsed = [parse_response(decode_response(lla, row), n, k) for row in gen]
+    parsed = [parse_response(decode_response(lla, row), n, k, g.min_motion_steps) for row in gen]
     return [parsed[i * samples:(i + 1) * samples] for i in range(len(prompts))]
 
 
