@@ -49,10 +49,13 @@ from lla_tasks.stages import retarget as retarget_stage  # noqa: E402
 from lla_tasks.stages.runner import ClipOutcome, quarantine_row  # noqa: E402
 
 RUNNERS = ("local", "process", "dask", "ray")
-ALL_STAGES = ("ingest", "retarget", "render", "annotate", "tokenizer", "sft")
+ALL_STAGES = ("ingest", "retarget", "teacher", "filter", "render", "annotate", "tokenizer",
+              "student", "sft")
 #: Training stages: one task each calling the stage's ``run`` (config block, run reference).
 TRAINING_STAGES = {
+    "teacher": ("lla_tasks.sim.config:TeacherConfig", "lla_tasks.stages.teacher:run"),
     "tokenizer": ("lla_tasks.tokenizer.config:TokenizerConfig", "lla_tasks.stages.tokenizer:run"),
+    "student": ("lla_tasks.control.student.config:StudentConfig", "lla_tasks.stages.student:run"),
     "sft": ("lla_tasks.lla.config:SftConfig", "lla_tasks.stages.sft:run"),
 }
 
@@ -192,6 +195,26 @@ def render_flow(cfg: RenderConfig) -> dict:
     return render_stage.finalize(cfg, ClipOutcome(rows, bad), time.perf_counter() - t0)
 
 
+@task(retries=2, retry_delay_seconds=1, retry_condition_fn=retry_on_io,
+      task_run_name="filter-{item.clip_ids[0]}")
+def filter_task(item: Any, cfg: Any) -> list[dict]:
+    """Teacher rollouts of one batch of clips (rows of the executable table). Not result-cached:
+    it writes the simulated qpos and MCAP logs, which must exist after every run."""
+    from lla_tasks.stages import filter as filter_stage
+
+    return filter_stage.filter_batch(item, cfg)
+
+
+def filter_flow(cfg: Any) -> dict:
+    """Stage ``filter`` as a task map over the clip batches (inside the pipeline flow)."""
+    from lla_tasks.stages import filter as filter_stage
+
+    t0 = time.perf_counter()
+    items, out_dir = filter_stage.prepare(cfg)
+    batches = [f.result() for f in filter_task.map(items, unmapped(cfg))]
+    return filter_stage.finish(cfg, batches, out_dir, time.perf_counter() - t0)
+
+
 @task(retries=2, retry_delay_seconds=1, retry_condition_fn=retry_on_io)
 def annotate_task(cfg: AnnotateConfig) -> dict:
     """Stage ``annotate`` as one task: the backend (a VLM) stays loaded in one process, and
@@ -228,13 +251,20 @@ def pipeline(params_path: str = "params.yaml", overrides: tuple[str, ...] = (),
     if "retarget" in stages:
         rcfg = from_mapping(RetargetConfig, params.get("retarget", {}), "retarget")
         reports["retarget"] = retarget_flow(rcfg)
+    if "teacher" in stages:
+        reports["teacher"] = training_task("teacher", params.get("teacher", {}))
+    if "filter" in stages:
+        from lla_tasks.sim.config import FilterConfig
+
+        reports["filter"] = filter_flow(
+            from_mapping(FilterConfig, params.get("filter", {}), "filter"))
     if "render" in stages:
         reports["render"] = render_flow(
             from_mapping(RenderConfig, params.get("render", {}), "render"))
     if "annotate" in stages:
         reports["annotate"] = annotate_task(
             from_mapping(AnnotateConfig, params.get("annotate", {}), "annotate"))
-    for stage in TRAINING_STAGES:
+    for stage in ("tokenizer", "student", "sft"):
         if stage in stages:
             reports[stage] = training_task(stage, params.get(stage, {}))
     return {k: {kk: vv for kk, vv in v.items() if not isinstance(vv, list)}

@@ -84,3 +84,33 @@ def test_cluster_runner_matches_local(harness, tmp_path, menagerie_root, runner)
     cluster(params_file, _overrides(tmp_path / runner) + ("ingest.synthetic.seed=5",), stages)
     for sub in stages:
         assert _folder(tmp_path / runner / sub) == _folder(tmp_path / "local" / sub), sub
+
+
+@pytest.mark.slow
+def test_flow_filter_matches_stage(harness, tmp_path, menagerie_root) -> None:
+    """The filter as a Prefect task map writes the same table and simulated qpos bytes as
+    ``lla filter`` (open-loop PD-replay controller, so no teacher needs training here)."""
+    from flows.pipeline import pipeline
+    from lla_tasks.config import from_mapping, load_params
+    from lla_tasks.retarget.config import RetargetConfig
+    from lla_tasks.sim.config import FilterConfig
+    from lla_tasks.stages import filter as filter_stage
+    from lla_tasks.stages import ingest, retarget
+
+    data = tmp_path / "data"
+    params = load_params(REPO_ROOT / "params.yaml", list(_overrides(data)))
+    ingest.run(from_mapping(ingest.IngestConfig, params["ingest"], "ingest"))
+    retarget.run(from_mapping(RetargetConfig, params["retarget"], "retarget"))
+
+    def overrides(out: Path) -> tuple[str, ...]:
+        return (f"filter.retarget_dir={data / 'retarget'}", f"filter.ingest_dir={data / 'ingest'}",
+                f"filter.out_dir={out}", "filter.controller=pd_replay", "filter.log_rollouts=0",
+                "filter.batch_size=2")
+
+    report = pipeline(str(REPO_ROOT / "params.yaml"), overrides(tmp_path / "flow"), ("filter",))
+    assert report["filter"]["clips"] == 3
+    cli = load_params(REPO_ROOT / "params.yaml", list(overrides(tmp_path / "cli")))
+    filter_stage.run(from_mapping(FilterConfig, cli["filter"], "filter"))
+    flow_files, cli_files = _folder(tmp_path / "flow"), _folder(tmp_path / "cli")
+    assert any(k.endswith(".npy") for k in cli_files)
+    assert flow_files == cli_files

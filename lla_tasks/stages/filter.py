@@ -206,9 +206,10 @@ def _write(cfg: FilterConfig, rows: list[dict], out_dir: Path, seconds: float,
     return {**report, "seconds": round(seconds, 1)}
 
 
-def run(cfg: FilterConfig) -> dict:
-    """Run the whole stage; returns the report (also ``<out_dir>/<robot>/report.json``)."""
-    t0 = time.perf_counter()
+def prepare(cfg: FilterConfig) -> tuple[list[FilterItem], Path]:
+    """Check the inputs, clear the previous outputs; the clip batches to roll out and the
+    stage's output folder (``run`` = ``prepare`` → :func:`filter_batch` per item → ``finish``;
+    the Prefect flow maps ``filter_batch`` over the items as tasks)."""
     qpos_dir = Path(cfg.retarget_dir) / cfg.robot / "qpos"
     clips = [(p.stem, p) for p in sorted(qpos_dir.glob("*.npy")) if not p.name.startswith(".")]
     if not clips:
@@ -221,12 +222,23 @@ def run(cfg: FilterConfig) -> dict:
         (out_dir / sub).mkdir(parents=True, exist_ok=True)
         for stale in (out_dir / sub).glob(pattern):
             stale.unlink()
-    items = _items(cfg, clips, _texts(cfg), out_dir / "rollouts", out_dir / QPOS_SUBDIR)
+    return _items(cfg, clips, _texts(cfg), out_dir / "rollouts", out_dir / QPOS_SUBDIR), out_dir
+
+
+def finish(cfg: FilterConfig, batches: list[list[dict]], out_dir: Path, seconds: float) -> dict:
+    """Write the table and report from every batch's rows (in item order)."""
+    rows = [r for b in batches for r in b]
+    qpos_fps = 1.0 / _controller(cfg)[1].control_dt  # the rollouts' control rate (Hz)
+    return _write(cfg, rows, out_dir, seconds, qpos_fps)
+
+
+def run(cfg: FilterConfig) -> dict:
+    """Run the whole stage; returns the report (also ``<out_dir>/<robot>/report.json``)."""
+    t0 = time.perf_counter()
+    items, out_dir = prepare(cfg)
     if cfg.workers > 1 and len(items) > 1:
         with ProcessPoolExecutor(max_workers=cfg.workers) as pool:
             batches = list(pool.map(filter_batch, items, [cfg] * len(items)))
     else:
         batches = [filter_batch(it, cfg) for it in items]
-    rows = [r for b in batches for r in b]
-    qpos_fps = 1.0 / _controller(cfg)[1].control_dt  # the rollouts' control rate (Hz)
-    return _write(cfg, rows, out_dir, time.perf_counter() - t0, qpos_fps)
+    return finish(cfg, batches, out_dir, time.perf_counter() - t0)
