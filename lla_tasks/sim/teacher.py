@@ -37,7 +37,7 @@ import torch
 
 from lla_tasks.config import from_mapping, to_mapping
 from lla_tasks.io.atomic import atomic_path, atomic_write_text
-from lla_tasks.sim.config import SamplingConfig, SimConfig, TeacherConfig
+from lla_tasks.sim.config import PPOConfig, SamplingConfig, SimConfig, TeacherConfig
 from lla_tasks.sim.env import ReferenceLibrary, StepOutput
 from lla_tasks.sim.rewards import TERM_NAMES
 from lla_tasks.sim.rsl_vecenv import OBS_GROUPS, RslVecEnv
@@ -97,16 +97,16 @@ def actor_skip_kwargs(sim: Any) -> dict:
             "skip_scale": [float(x) for x in sim.action_scale]}
 
 
-def actor_class_cfg(ppo: dict | Any, skip: dict | None) -> dict:
+def actor_class_cfg(ppo: PPOConfig, skip: dict | None) -> dict:
     """The actor's rsl-rl ``class_name`` config: a plain MLP, or the reference-skip MLP when
-    ``ppo.reference_skip`` and the skip arguments are given."""
-    get = ppo.get if isinstance(ppo, dict) else (lambda k, d=None: getattr(ppo, k, d))
-    dist = {"class_name": "GaussianDistribution", "init_std": get("init_std"),
+    ``ppo.reference_skip`` and the skip arguments are given (a policy saved without them is a
+    plain MLP)."""
+    dist = {"class_name": "GaussianDistribution", "init_std": ppo.init_std,
             "std_type": "scalar"}
-    out = {"class_name": "MLPModel", "hidden_dims": list(get("actor_hidden")),
-           "activation": get("activation"), "obs_normalization": get("obs_normalization"),
+    out = {"class_name": "MLPModel", "hidden_dims": list(ppo.actor_hidden),
+           "activation": ppo.activation, "obs_normalization": ppo.obs_normalization,
            "distribution_cfg": dist}
-    if get("reference_skip", False) and skip:
+    if ppo.reference_skip and skip:
         out.update(class_name="lla_tasks.sim.actor:ReferenceSkipMLP", **skip)
     return out
 
@@ -490,7 +490,7 @@ class TeacherPolicy:
         self.sim_config: SimConfig = from_mapping(SimConfig, state["sim_config"], "sim_config")
         self.clip_ids: list[str] = list(state.get("clip_ids", []))
         self.obs_dim = int(state["obs_dims"]["policy"])
-        ppo = state["config"]["ppo"]
+        ppo = from_mapping(PPOConfig, state["config"]["ppo"], "ppo")
         dummy = TensorDict({"policy": torch.zeros(1, self.obs_dim)}, batch_size=[1])
         cls, kwargs = resolve_class(actor_class_cfg(ppo, state.get("actor_skip")))
         self.model = cls(dummy, {"actor": ["policy"]}, "actor", int(state["num_actions"]),
