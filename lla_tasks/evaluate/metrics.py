@@ -217,14 +217,20 @@ def success_rate(success: Sequence[bool] | np.ndarray) -> float:
     return float(s.mean()) if s.size else float("nan")
 
 
-def mean_ci95(values: Sequence[float] | np.ndarray) -> tuple[float, float]:
-    """Mean and 95% half-interval ``1.96 · σ / √n`` of repeated measurements (σ: ddof 0).
+def mean_ci95(values: Sequence[float] | np.ndarray, ddof: int = 0) -> tuple[float, float]:
+    """Mean and 95% half-interval ``1.96 · σ / √n`` of repeated measurements.
+
+    Args:
+        values: The measurements.
+        ddof: Of σ: 0 for repeats of one measurement (T2M-GPT), 1 for a sample of responses.
 
     Returns:
-        ``(mean, half_width)``; NaN values are ignored, ``(nan, nan)`` when none remain.
+        ``(mean, half_width)``; NaN values are ignored, ``(nan, nan)`` when none remain; the
+        half-width is 0 when no more than ``ddof`` values remain.
     """
     v = np.asarray(values, dtype=np.float64).ravel()
     v = v[np.isfinite(v)]
     if v.size == 0:
         return float("nan"), float("nan")
-    return float(v.mean()), float(1.96 * v.std() / np.sqrt(v.size))
+    sd = float(v.std(ddof=ddof)) if v.size > ddof else 0.0
+    return float(v.mean()), float(1.96 * sd / np.sqrt(v.size))

@@ -35,8 +35,8 @@ from lla_tasks.sim.reference import ReferenceMotion
 from lla_tasks.sim.rewards import TERM_NAMES, compute_rewards, soft_joint_limits
 from lla_tasks.sim.terminations import check_terminations
 
-__all__ = ["ReferenceLibrary", "StepOutput", "TrackingEnv", "pd_step", "root_relative_error",
-           "TERM_NAMES"]
+__all__ = ["ReferenceLibrary", "StepOutput", "TrackingEnv", "pd_step", "set_state",
+           "root_relative_error", "TERM_NAMES"]
 
 
 class ReferenceLibrary:
@@ -321,18 +321,7 @@ class TrackingEnv:
 
     def _place(self, i: int, qpos: np.ndarray, qvel: np.ndarray) -> None:
         """Set environment i's state, lifting the root out of any floor penetration."""
-        m, d = self._load_params(i), self.datas[i]
-        mujoco.mj_resetData(m, d)
-        d.qpos[:] = qpos
-        d.qvel[:] = qvel
-        d.ctrl[:] = qpos[self.sim.qpos_adr]
-        mujoco.mj_forward(m, d)
-        on_floor = (d.contact.geom == self.sim.floor_geom).any(1) if d.ncon else []
-        if np.any(on_floor):
-            depth = -float(np.min(d.contact.dist[on_floor]))
-            if depth > 1e-3:
-                d.qpos[2] += depth
-                mujoco.mj_forward(m, d)
+        set_state(self._load_params(i), self.datas[i], self.sim, qpos, qvel)
         self._read(i)
 
     def reset(self) -> dict[str, np.ndarray]:
@@ -398,6 +387,23 @@ class TrackingEnv:
 
     def close(self) -> None:
         """Nothing to release in process (kept for the vectorised interface)."""
+
+
+def set_state(model: mujoco.MjModel, data: mujoco.MjData, sim: SimModel, qpos: np.ndarray,
+              qvel: np.ndarray) -> None:
+    """Reset ``data`` to ``qpos (nq,)`` / ``qvel (nv,)`` with PD targets at the joint positions,
+    then lift the root (world z, m) out of any floor penetration deeper than 1 mm."""
+    mujoco.mj_resetData(model, data)
+    data.qpos[:] = qpos
+    data.qvel[:] = qvel
+    data.ctrl[:] = qpos[sim.qpos_adr]
+    mujoco.mj_forward(model, data)
+    on_floor = (data.contact.geom == sim.floor_geom).any(1) if data.ncon else []
+    if np.any(on_floor):
+        depth = -float(np.min(data.contact.dist[on_floor]))
+        if depth > 1e-3:
+            data.qpos[2] += depth
+            mujoco.mj_forward(model, data)
 
 
 def pd_step(model: mujoco.MjModel, data: mujoco.MjData, target: np.ndarray,

@@ -41,7 +41,12 @@ import yaml
 from lla_tasks.config import to_mapping
 from lla_tasks.control.student.config import StudentConfig
 from lla_tasks.errors import ConfigError
-from lla_tasks.io.atomic import atomic_write_json, atomic_write_text, remove_stale_temporaries
+from lla_tasks.io.atomic import (
+    atomic_write_json,
+    atomic_write_text,
+    json_safe,
+    remove_stale_temporaries,
+)
 
 __all__ = ["StudentConfig", "select_clips", "align_reference", "evaluate", "run"]
 
@@ -311,20 +316,7 @@ def run(cfg: StudentConfig) -> dict:
               "clips": {**clips, "train_count": len(clips["train"])}, "training": summary,
               "table": table, "acceptance": _ratios(table),
               "seconds": round(time.perf_counter() - t0, 1)}
-    report = _finite(report)
+    report = json_safe(report)
     atomic_write_json(reports / "student.json", report)
     atomic_write_text(reports / "student.md", _markdown(report))
     return report
-
-
-def _finite(obj: Any) -> Any:
-    """JSON-safe copy: NaN/inf floats become None, numpy scalars plain."""
-    if isinstance(obj, dict):
-        return {k: _finite(v) for k, v in obj.items()}
-    if isinstance(obj, list | tuple):
-        return [_finite(v) for v in obj]
-    if isinstance(obj, np.generic):
-        obj = obj.item()
-    if isinstance(obj, float) and not np.isfinite(obj):
-        return None
-    return obj

@@ -16,14 +16,18 @@ from __future__ import annotations
 import logging
 import time
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
-import numpy as np
 import yaml
 
 from lla_tasks.config import to_mapping
 from lla_tasks.errors import BadClipError, ConfigError
-from lla_tasks.io.atomic import atomic_write_json, atomic_write_text, remove_stale_temporaries
+from lla_tasks.io.atomic import (
+    atomic_write_json,
+    atomic_write_text,
+    json_safe,
+    remove_stale_temporaries,
+)
 from lla_tasks.sim.config import SimConfig, TeacherConfig
 
 if TYPE_CHECKING:
@@ -117,16 +121,5 @@ def run(cfg: TeacherConfig) -> dict:
         report["evaluation"] = evaluate(policy, sim, cfg.sim, refs, cfg.eval_threshold_mm,
                                         cfg.eval_episodes, cfg.seed)
     report["seconds"] = round(time.perf_counter() - t0, 1)
-    atomic_write_json(out_dir / "report.json", _finite(report))
+    atomic_write_json(out_dir / "report.json", json_safe(report))
     return report
-
-
-def _finite(obj: Any) -> Any:
-    """JSON-safe copy: NaN/inf floats become None."""
-    if isinstance(obj, dict):
-        return {k: _finite(v) for k, v in obj.items()}
-    if isinstance(obj, list | tuple):
-        return [_finite(v) for v in obj]
-    if isinstance(obj, float | np.floating) and not np.isfinite(obj):
-        return None
-    return obj

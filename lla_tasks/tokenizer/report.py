@@ -8,12 +8,11 @@ its codes on the training set.
 
 from __future__ import annotations
 
-import math
 from pathlib import Path
 from typing import Any
 
 from lla_tasks.config import to_mapping
-from lla_tasks.io.atomic import atomic_path, atomic_write_json, atomic_write_text
+from lla_tasks.io.atomic import atomic_path, atomic_write_json, atomic_write_text, json_safe
 from lla_tasks.tokenizer.config import TokenizerConfig
 
 __all__ = ["write_json", "build_report", "acceptance", "write_stage_report",
@@ -27,17 +26,8 @@ USAGE_MIN = 0.6
 
 def write_json(path: Path, obj: Any) -> None:
     """Atomic, key-sorted JSON (NaN/inf become null)."""
-    atomic_write_json(path, _clean(obj))
+    atomic_write_json(path, json_safe(obj))
 
-
-def _clean(obj: Any) -> Any:
-    if isinstance(obj, dict):
-        return {str(k): _clean(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_clean(v) for v in obj]
-    if isinstance(obj, float) and not math.isfinite(obj):
-        return None
-    return obj
 
 
 def _check(value: float | None, limit: float, below: bool) -> dict:

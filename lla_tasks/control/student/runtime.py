@@ -25,7 +25,7 @@ import numpy as np
 
 from lla_tasks.control.student.policy import StudentPolicy, token_at
 from lla_tasks.sim import observations as obs_terms
-from lla_tasks.sim.env import pd_step
+from lla_tasks.sim.env import pd_step, set_state
 from lla_tasks.sim.model import SimModel
 from lla_tasks.sim.observations import KinematicState
 from lla_tasks.sim.quat import cross
@@ -89,17 +89,8 @@ class TokenRuntime:
 
     def _reset(self) -> None:
         """Nominal standing pose at rest, lifted out of any floor penetration."""
-        m, d, sim = self.sim.model, self.data, self.sim
-        mujoco.mj_resetData(m, d)
-        d.qpos[:] = sim.nominal_qpos
-        d.ctrl[:] = sim.nominal_q
-        mujoco.mj_forward(m, d)
-        on_floor = (d.contact.geom == sim.floor_geom).any(1) if d.ncon else []
-        if np.any(on_floor):
-            depth = -float(np.min(d.contact.dist[on_floor]))
-            if depth > 1e-3:
-                d.qpos[2] += depth
-                mujoco.mj_forward(m, d)
+        set_state(self.sim.model, self.data, self.sim, self.sim.nominal_qpos,
+                  np.zeros(self.sim.model.nv))
 
     def _state(self) -> KinematicState:
         """Batched (N = 1) robot state of the tracked bodies, as ``TrackingEnv.robot_state``."""

@@ -17,6 +17,7 @@ from typing import Any
 
 import numpy as np
 
+from lla_tasks.evaluate.metrics import mean_ci95
 from lla_tasks.lla.grpo.config import GrpoConfig
 from lla_tasks.lla.grpo.rollout import Prompt, RewardContext
 
@@ -36,11 +37,9 @@ def wilson_interval(successes: int, n: int, z: float = 1.96) -> tuple[float, flo
 
 def mean_interval(values: Sequence[float]) -> dict[str, float]:
     """``{"mean", "ci95"}`` with the half-width 1.96·σ/√n (σ with ddof = 1; NaNs ignored)."""
-    v = np.asarray([x for x in values if np.isfinite(x)], np.float64)
-    if v.size == 0:
-        return {"mean": float("nan"), "ci95": float("nan"), "n": 0}
-    sd = float(v.std(ddof=1)) if v.size > 1 else 0.0
-    return {"mean": float(v.mean()), "ci95": 1.96 * sd / math.sqrt(v.size), "n": int(v.size)}
+    v = np.asarray(values, np.float64).ravel()
+    mean, ci95 = mean_ci95(v, ddof=1)
+    return {"mean": mean, "ci95": ci95, "n": int(np.isfinite(v).sum())}
 
 
 def evaluate_policy(lla: Any, prompts: Sequence[Prompt], cfg: GrpoConfig, ctx: RewardContext,
