@@ -192,6 +192,7 @@ sft:
   batch_size: 64
   grad_clip: 1.0
   motion_input_noise: 0.0
+  grammar_loss_weight: 0.0
   eval_every: 1000
   checkpoint_every: 2000
   seed: 0

@@ -167,6 +167,7 @@ sft:
   batch_size: 16
   grad_clip: 1.0
   motion_input_noise: 0.1   # our addition: 10% of input motion tokens replaced; 0 = plain SFT
+  grammar_loss_weight: 3.0  # our addition: unlikelihood of ill-formed next tokens; 0 = plain SFT
   eval_every: 100
   checkpoint_every: 200
   seed: 0

@@ -92,6 +92,7 @@ def sft_gradient(params: str, dist: object) -> dict:
     from lla_tasks.cli import stage_config
     from lla_tasks.distributed import wrap_ddp
     from lla_tasks.lla.data import MotionNoise, build_examples, read_vocab_size
+    from lla_tasks.lla.grammar_loss import GrammarTable
     from lla_tasks.lla.train import _global_batch, backward_step
     from lla_tasks.lla.vocab import motion_vocab
     from lla_tasks.stages.sft import _encode_all, prepare_model
@@ -101,12 +102,15 @@ def sft_gradient(params: str, dist: object) -> dict:
     examples = build_examples(cfg)
     model, tok, _, _, _ = prepare_model(cfg, examples, n, k)
     train, _, _ = _encode_all(tok, examples, cfg)
-    noise = MotionNoise(motion_vocab(tok, n, k).code_ids, len(tok), cfg.motion_input_noise)
+    vocab = motion_vocab(tok, n, k)
+    noise = MotionNoise(vocab.code_ids, len(tok), cfg.motion_input_noise)
+    grammar = GrammarTable(vocab, tok, model.get_input_embeddings().weight.shape[0])
     lengths = np.array([len(ids) for ids, _ in train])
     batch = _global_batch(0, train, lengths, cfg, tok.pad_token_id, noise)
     model.train()
     net = wrap_ddp(model, dist)
-    loss = backward_step(net, batch, dist)
+    assert cfg.grammar_loss_weight > 0  # the gradient compared includes the grammar loss
+    loss = backward_step(net, batch, dist, grammar, cfg.grammar_loss_weight)
     return {"grads": {n: p.grad.clone() for n, p in model.named_parameters()
                       if p.grad is not None},
             "loss": dist.mean_floats({"loss": loss})["loss"]}

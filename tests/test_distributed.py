@@ -165,10 +165,12 @@ def _one_process_tokenizer_gradient(block: dict) -> dict:
 
 
 def _one_process_sft_gradient(block: dict) -> dict:
-    """HF's mean-over-tokens ``loss.backward()`` of the whole first global batch."""
+    """HF's mean-over-tokens NLL + the grammar loss (mean over the same targets), backward on
+    the whole first global batch."""
     from lla_tasks.config import from_mapping
     from lla_tasks.lla.config import SftConfig
     from lla_tasks.lla.data import MotionNoise, build_examples, read_vocab_size
+    from lla_tasks.lla.grammar_loss import GrammarTable, grammar_loss
     from lla_tasks.lla.train import _global_batch
     from lla_tasks.lla.vocab import motion_vocab
     from lla_tasks.stages.sft import _encode_all, prepare_model
@@ -178,13 +180,16 @@ def _one_process_sft_gradient(block: dict) -> dict:
     examples = build_examples(cfg)
     model, tok, _, _, _ = prepare_model(cfg, examples, n, k)
     train, _, _ = _encode_all(tok, examples, cfg)
-    noise = MotionNoise(motion_vocab(tok, n, k).code_ids, len(tok), cfg.motion_input_noise)
+    vocab = motion_vocab(tok, n, k)
+    noise = MotionNoise(vocab.code_ids, len(tok), cfg.motion_input_noise)
     lengths = np.array([len(ids) for ids, _ in train])
     batch = _global_batch(0, train, lengths, cfg, tok.pad_token_id, noise)
     model.train()
-    loss = model(**batch).loss
-    loss.backward()
-    return {"loss": float(loss.detach()),
+    out = model(**batch)
+    table = GrammarTable(vocab, tok, model.get_input_embeddings().weight.shape[0])
+    (out.loss + cfg.grammar_loss_weight * grammar_loss(out.logits, batch["labels"], table)
+     ).backward()
+    return {"loss": float(out.loss.detach()),
             "grads": {n: p.grad for n, p in model.named_parameters() if p.grad is not None}}
 
 

@@ -132,6 +132,10 @@ class SftConfig:
     """Share of motion tokens in the *input* replaced by a random code of the same sub-codebook
     (targets stay clean). Our addition, not the paper's: the model then keeps the cyclic order
     from contexts it never saw, which is what a novel prompt produces (0 = plain SFT)."""
+    grammar_loss_weight: float = 3.0
+    """Weight of the grammar loss (:mod:`lla_tasks.lla.grammar_loss`: unlikelihood of the
+    next tokens that would break the response template; our addition, not the paper's);
+    0 = plain next-token SFT."""
     eval_every: int = 100
     """Steps between held-out loss evaluations (and loss-curve rows)."""
     checkpoint_every: int = 200
@@ -168,6 +172,8 @@ class SftConfig:
         if not self.base_model and budget > self.model.max_positions:
             raise ValueError(f"`model.max_positions` {self.model.max_positions} < "
                              f"max_prompt_tokens + max response/new tokens = {budget}")
+        if self.grammar_loss_weight < 0:
+            raise ValueError("`grammar_loss_weight` must be >= 0")
         if not 0 <= self.motion_input_noise < 1:
             raise ValueError("`motion_input_noise` must be in [0, 1)")
         if self.warmup_steps < 0 or self.grad_clip <= 0 or self.threads < 0:

@@ -76,7 +76,7 @@ class MotionGrammarProcessor:
                 ok.append(i)
         return torch.tensor(ok, dtype=torch.long)
 
-    def _mask_set(self, width: int, device: torch.device) -> dict[str, torch.Tensor]:
+    def mask_set(self, width: int, device: torch.device) -> dict[str, torch.Tensor]:
         """Boolean allow-masks ``(width,)`` per grammar state (cached per vocab width)."""
         if width in self._masks:
             return self._masks[width]
@@ -125,7 +125,7 @@ class MotionGrammarProcessor:
 
     def __call__(self, input_ids: torch.LongTensor, scores: torch.FloatTensor
                  ) -> torch.FloatTensor:
-        masks = self._mask_set(scores.shape[-1], scores.device)
+        masks = self.mask_set(scores.shape[-1], scores.device)
         allow = torch.stack([masks[self.state(row[self.prompt_length:].tolist())]
                              for row in input_ids])
         return scores.masked_fill(~allow, float("-inf"))

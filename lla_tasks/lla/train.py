@@ -1,4 +1,5 @@
-"""The SFT loop: a plain, readable PyTorch loop (AdamW, warm-up + cosine, response-only loss).
+"""The SFT loop: a plain, readable PyTorch loop (AdamW, warm-up + cosine, response-only loss,
+plus the grammar loss of :mod:`lla_tasks.lla.grammar_loss` when `grammar_loss_weight` > 0).
 
 Why not TRL's ``SFTTrainer``: measured with the same model (0.42 M parameters), data (216
 examples), batch (16) and thread (1, on the shared 2-core machine), 30 steps: TRL 1.16 took
@@ -51,6 +52,7 @@ from lla_tasks.distributed import DistContext, params_digest, wrap_ddp
 from lla_tasks.io.atomic import TMP_PREFIX, atomic_write_json, atomic_write_text
 from lla_tasks.lla.config import SftConfig
 from lla_tasks.lla.data import MotionNoise, collate
+from lla_tasks.lla.grammar_loss import GrammarTable, grammar_loss
 
 __all__ = [
     "Encoded",
@@ -286,22 +288,30 @@ def _global_batch(step: int, train: Sequence[Encoded], lengths: np.ndarray, cfg:
     return batch
 
 
-def backward_step(net: Any, batch: dict[str, torch.Tensor], dist: DistContext) -> float:
-    """Forward + backward of this rank's shard of a global ``batch``; returns its loss.
+def backward_step(net: Any, batch: dict[str, torch.Tensor], dist: DistContext,
+                  grammar: GrammarTable | None = None, grammar_weight: float = 0.0) -> float:
+    """Forward + backward of this rank's shard of a global ``batch``; returns its NLL.
 
     ``net`` is the DDP-wrapped model under torchrun (gradients averaged in ``backward``), the
-    model itself on one process.
+    model itself on one process. With ``grammar`` and ``grammar_weight`` > 0 the loss adds
+    ``grammar_weight`` × :func:`~lla_tasks.lla.grammar_loss.grammar_loss` over the same
+    denominator as the NLL (so DDP stays exact); the returned figure is the NLL alone.
     """
     shard = {k: v.to(dist.device) for k, v in shard_batch(batch, dist).items()}
-    loss = net(**shard).loss
+    out = net(**shard)
+    loss = out.loss
+    if grammar is not None and grammar_weight > 0:
+        loss = loss + grammar_weight * grammar_loss(out.logits, shard["labels"], grammar,
+                                                    shard["num_items_in_batch"])
     loss.backward()
-    return float(loss.detach())
+    return float(out.loss.detach())
 
 
 def train_sft(cfg: SftConfig, model: Any, tokenizer: Any, train: Sequence[Encoded],
               heldout: Sequence[Encoded], meta: dict, resume_step: int = 0,
               progress: bool = True, noise: MotionNoise | None = None,
-              dist: DistContext | None = None) -> TrainResult:
+              dist: DistContext | None = None, grammar: GrammarTable | None = None
+              ) -> TrainResult:
     """Run (or continue) SFT; checkpoints under ``cfg.out_dir``, final model in ``model/``.
 
     Every rank returns the same final weights; only rank 0 writes ``cfg.out_dir``.
@@ -315,6 +325,8 @@ def train_sft(cfg: SftConfig, model: Any, tokenizer: Any, train: Sequence[Encode
         progress: Show a tqdm bar.
         noise: Motion-token input noise (None = plain SFT); seeded per step.
         dist: Data-parallel context (None = one process on ``cfg.device``).
+        grammar: Response grammar for the grammar loss (weight ``cfg.grammar_loss_weight``;
+            None = NLL only).
     """
     from tqdm import tqdm
 
@@ -344,7 +356,7 @@ def train_sft(cfg: SftConfig, model: Any, tokenizer: Any, train: Sequence[Encode
             g["lr"] = lr
         opt.zero_grad(set_to_none=True)
         losses.append(backward_step(net, _global_batch(step, train, lengths, cfg, pad, noise),
-                                    dist))
+                                    dist, grammar, cfg.grammar_loss_weight))
         torch.nn.utils.clip_grad_norm_(model.parameters(), cfg.grad_clip)
         opt.step()
         seconds += time.perf_counter() - t0

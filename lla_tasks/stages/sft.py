@@ -36,6 +36,7 @@ from lla_tasks.lla.data import (
     read_vocab_size,
 )
 from lla_tasks.lla.generate import LanguageActionModel, generate_batch
+from lla_tasks.lla.grammar_loss import GrammarTable
 from lla_tasks.lla.response import ParsedResponse
 
 __all__ = ["run", "prepare_model", "heldout_prompts", "well_formedness", "write_curve"]
@@ -184,7 +185,10 @@ def _run(cfg: SftConfig, progress: bool, dist: distributed.DistContext) -> dict:
     vocab = motion_vocab(tok, n, k)
     noise = (MotionNoise(vocab.code_ids, len(tok), cfg.motion_input_noise)
              if cfg.motion_input_noise > 0 else None)
-    result = train_sft(cfg, model, tok, train, heldout, meta, resume, progress, noise, dist)
+    grammar = (GrammarTable(vocab, tok, model.get_input_embeddings().weight.shape[0])
+               if cfg.grammar_loss_weight > 0 else None)
+    result = train_sft(cfg, model, tok, train, heldout, meta, resume, progress, noise, dist,
+                       grammar)
     if not dist.is_main:
         return {"stage": "sft", "rank": dist.rank, "world_size": dist.world_size,
                 "steps": result.step, "note": "rank 0 writes the model and reports"}
@@ -204,7 +208,9 @@ def _run(cfg: SftConfig, progress: bool, dist: distributed.DistContext) -> dict:
         "training": {"steps": result.step, "resumed_from": resume,
                      "train_seconds": round(result.seconds, 1),
                      "seconds_per_step": result.seconds / max(result.step - resume, 1),
-                     "device": str(lla.device), "world_size": dist.world_size},
+                     "device": str(lla.device), "world_size": dist.world_size,
+                     "objective": {"nll": 1.0, "grammar_loss_weight": cfg.grammar_loss_weight,
+                                   "motion_input_noise": cfg.motion_input_noise}},
         "loss": {"train_start": first["train_eval_loss"], "train_end": last["train_eval_loss"],
                  "heldout_start": first["heldout_loss"], "heldout_end": last["heldout_loss"],
                  "heldout_best": min(r["heldout_loss"] for r in result.history)},
