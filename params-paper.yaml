@@ -563,6 +563,7 @@ student:
   robot: unitree_g1
   retarget_dir: data/retarget
   filter_dir: data/filter
+  train_clips: executable
   tokens_dir: data/tokens
   tokenizer_model_dir: models/tokenizer
   teacher_dir: models/teacher

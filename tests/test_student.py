@@ -329,3 +329,41 @@ def test_make_executor_prefers_a_trained_student(tmp_path, student_dir, monkeypa
     assert isinstance(with_student.fallback, DecodeExecutor)
     assert isinstance(make_executor(CommandConfig(student_dir=str(tmp_path / "none"))),
                       DecodeExecutor)
+
+
+def _clip_tables(root):
+    """6 retargeted clips with robot tokens: a..d train, e, f test; the filter keeps a, b, e."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    splits = {"a": "train", "b": "train", "c": "train", "d": "train", "e": "test", "f": "test"}
+    qdir = root / "retarget" / "unitree_g1" / "qpos"
+    qdir.mkdir(parents=True)
+    for c in splits:
+        np.save(qdir / f"{c}.npy", np.zeros((2, 3)))
+    (root / "tokens").mkdir()
+    pq.write_table(pa.table({"clip_id": list(splits), "split": list(splits.values()),
+                             "embodiment": ["robot"] * len(splits)}),
+                   root / "tokens" / "tokens.parquet")
+    (root / "filter" / "unitree_g1").mkdir(parents=True)
+    pq.write_table(pa.table({"clip_id": list(splits),
+                             "executable": [c in "abe" for c in splits]}),
+                   root / "filter" / "unitree_g1" / "executable.parquet")
+
+
+@pytest.mark.parametrize(("train_clips", "want_train"), [("executable", ["a", "b"]),
+                                                         ("retargeted", ["a", "b", "c", "d"])])
+def test_select_clips_trains_on_the_chosen_set_and_evaluates_executable_heldout(
+        tmp_path, train_clips: str, want_train: list[str]) -> None:
+    """``train_clips`` picks the training clips; evaluation is the held-out executable clips."""
+    from lla_tasks.config import from_mapping
+    from lla_tasks.control.student.config import StudentConfig
+    from lla_tasks.stages.student import select_clips
+
+    _clip_tables(tmp_path)
+    cfg = from_mapping(StudentConfig, {"retarget_dir": str(tmp_path / "retarget"),
+                                       "tokens_dir": str(tmp_path / "tokens"),
+                                       "filter_dir": str(tmp_path / "filter"),
+                                       "train_clips": train_clips})
+    sel = select_clips(cfg)
+    assert sel["train"] == want_train and sel["eval"] == ["e"] and sel["heldout"]

@@ -254,3 +254,35 @@ def test_ablations_compare_variants_with_one_budget(dataset: Path) -> None:
     assert all(v["training"]["steps"] == 6 for v in variants.values())
     assert all(row["winner"] in {*variants, "tie"} for row in report["table"])
     assert (Path(cfg.reports_dir) / "tokenizer_ablations.md").read_text().count("|") > 20
+
+
+def test_filtered_out_clips_still_get_robot_tokens_unpaired(dataset: Path, tmp_path: Path
+                                                            ) -> None:
+    """Clips the filter rejected train only the human branch, but their retargeted robot
+    features are still encoded: a robot row with ``paired: false`` whose ids are the robot
+    encoder's tokens of those features; a clip without robot features has no robot row."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    from lla_tasks.stages.tokenizer import run
+    from lla_tasks.tokenizer.tokens import load_tokenizer
+
+    records = read_clip_table(dataset / "ingest")
+    ids = [r.clip_id for r in records]
+    (tmp_path / "unitree_g1").mkdir()
+    train = [r.clip_id for r in records[:-1] if r.split == "train"]
+    rejected = set(train[1:2] + [r.clip_id for r in records[:-1] if r.split != "train"])
+    assert rejected and train[:1]  # the fixture has clips to reject and a paired train clip
+    pq.write_table(pa.table({"clip_id": ids, "executable": [c not in rejected for c in ids]}),
+                   tmp_path / "unitree_g1" / "executable.parquet")
+    cfg = tiny_cfg(dataset, "unpaired", steps=5, filter_dir=str(tmp_path))
+    run(cfg, progress=False)
+    robot = {r["clip_id"]: r for r in pq.read_table(Path(cfg.tokens_dir) / "tokens.parquet")
+             .to_pylist() if r["embodiment"] == "robot"}
+    assert set(robot) == set(ids[:-1])  # the last clip has no robot features
+    assert {c for c, r in robot.items() if not r["paired"]} == rejected
+    tok = load_tokenizer(cfg.model_dir)
+    clip = sorted(rejected)[0]
+    features = np.load(dataset / "retarget" / "unitree_g1" / "features" / f"{clip}.npy")
+    np.testing.assert_array_equal(np.load(Path(cfg.tokens_dir) / robot[clip]["path"]),
+                                  tok.encode(features, "robot"))

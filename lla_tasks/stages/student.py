@@ -88,8 +88,11 @@ def select_clips(cfg: StudentConfig) -> dict:
     evaluated = held or train
     if cfg.eval_max_clips:
         evaluated = evaluated[: cfg.eval_max_clips]
-    return {"train": train, "eval": evaluated, "heldout": bool(held),
-            "source": "filter executable" if executable else "all retargeted (no filter output)"}
+    source = "filter executable" if executable else "all retargeted (no filter output)"
+    if cfg.train_clips == "retargeted":
+        train = sorted(c for c in retargeted & set(split) if split[c] == "train") or train
+        source = f"all retargeted train clips (train_clips: retargeted); evaluated: {source}"
+    return {"train": train, "eval": evaluated, "heldout": bool(held), "source": source}
 
 
 def _tokens(cfg: StudentConfig, clip_ids: list[str]) -> Any:

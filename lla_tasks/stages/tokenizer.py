@@ -42,6 +42,7 @@ from lla_tasks.tokenizer.data import (
     WindowSampler,
     human_mirror,
     load_data,
+    robot_features_dir,
     robot_mirror,
 )
 from lla_tasks.tokenizer.metrics import ClipMetrics, aggregate, clip_metrics, codebook_stats
@@ -216,15 +217,24 @@ def evaluate(tok: Tokenizer, prep: Prepared, eval_sources: tuple[str, ...]
     return metrics, rows
 
 
-def _export(tok: Tokenizer, rows: list[ClipMetrics], prep: Prepared, tokens_dir: Path) -> dict:
+def _export(tok: Tokenizer, rows: list[ClipMetrics], prep: Prepared, tokens_dir: Path,
+            robot_dir: Path) -> dict:
+    """Human tokens of every clip; robot tokens of every clip with robot features: the paired
+    clips (the robot branch trained on them) and, marked ``paired: false``, the retargeted
+    clips the executable filter left out (encoded by the trained robot encoder only)."""
     paired = {c.clip_id for c in prep.data.clips if c.paired}
     out = []
     for r in rows:
         base = {"clip_id": r.clip_id, "source": r.source, "split": r.split,
                 "paired": r.clip_id in paired, "frames": r.frames}
         out.append({**base, "embodiment": "human", "ids": r.human_ids})
-        if r.robot_ids is not None:
-            out.append({**base, "embodiment": "robot", "ids": r.robot_ids})
+        robot_ids = r.robot_ids
+        if robot_ids is None and (robot_dir / f"{r.clip_id}.npy").is_file():
+            features = np.load(robot_dir / f"{r.clip_id}.npy", allow_pickle=False)
+            robot_ids = tok.encode(features.astype(np.float32), "robot")
+            base = {**base, "frames": int(len(features))}
+        if robot_ids is not None:
+            out.append({**base, "embodiment": "robot", "ids": robot_ids})
     summary = export_tokens(tokens_dir, out)
     vocab = {"num_codebooks": tok.num_codebooks, "codebook_size": tok.codebook_size,
              "downsample": tok.cfg.downsample, "fps": 20.0, "robot": tok.cfg.robot,
@@ -253,7 +263,7 @@ def run(cfg: TokenizerConfig, progress: bool = True) -> dict:
     if tok is None:  # a data-parallel rank other than 0: rank 0 evaluates and writes
         return _worker_report(dist, training)
     metrics, rows = evaluate(tok, prep, cfg.eval_sources)
-    tokens = _export(tok, rows, prep, Path(cfg.tokens_dir))
+    tokens = _export(tok, rows, prep, Path(cfg.tokens_dir), robot_features_dir(cfg))
     report = report_mod.build_report(cfg, _data_info(prep), training, metrics, tokens,
                                      seconds=time.perf_counter() - t0)
     report_mod.write_stage_report(Path(cfg.reports_dir), report, training["history"], metrics)
