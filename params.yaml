@@ -424,7 +424,7 @@ student:                    # token-driven CVAE student distilled from the teach
   robot: unitree_g1
   retarget_dir: data/retarget
   filter_dir: data/filter   # executable clips; every retargeted clip when the filter kept none
-  train_clips: retargeted  # every retargeted train clip (weak teacher) | executable (paper)
+  train_clips: executable  # executable (paper) | retargeted: every retargeted train clip
   tokens_dir: data/tokens
   tokenizer_model_dir: models/tokenizer
   teacher_dir: models/teacher

@@ -146,12 +146,14 @@ class StudentConfig:
     filter_dir: str = "data/filter"
     """Filter output root: trains on ``<robot>/executable.parquet``'s executable clips; every
     retargeted clip when the filter kept none or has not run (as the tokenizer stage)."""
-    train_clips: Literal["executable", "retargeted"] = "retargeted"
+    train_clips: Literal["executable", "retargeted"] = "executable"
     """Training clips: ``executable`` = the filter's executable clips (the paper's G1-executable
-    subset; ``params-paper.yaml``); ``retargeted`` = every retargeted clip of the train split
-    with robot tokens (our default for a weak teacher: DAgger labels every state the rollouts
-    visit, so clips the teacher cannot finish still teach what the tokens mean; on the default
-    data the filter keeps 4 of 96 clips). Evaluation stays on the held-out executable clips."""
+    subset); ``retargeted`` = every retargeted clip of the train split with robot tokens (DAgger
+    labels every state the rollouts visit, so clips the teacher cannot finish still teach what
+    the tokens mean). Evaluation stays on the held-out executable clips either way. Measured on
+    the default data (4 of 96 clips executable): ``retargeted`` made the held-out executable
+    clip's run-time execution succeed (0 -> 1) but halved the success of executing the
+    language model's held-out responses (LLA-SFT 0.458 -> 0.208), so it is not the default."""
     tokens_dir: str = "data/tokens"
     """Tokenizer export (``robot/<clip>.npy`` and ``human/<clip>.npy``, ``tokens.parquet``)."""
     tokenizer_model_dir: str = "models/tokenizer"
