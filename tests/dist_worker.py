@@ -87,27 +87,14 @@ def tokenizer_gradient(params: str, dist: object) -> dict:
 
 def sft_gradient(params: str, dist: object) -> dict:
     """Gradient of the first global batch from a fresh base model (library code path)."""
-    import numpy as np
+    from sft_batch import first_sft_batch  # tests/ is this script's folder
 
     from lla_tasks.cli import stage_config
     from lla_tasks.distributed import wrap_ddp
-    from lla_tasks.lla.data import MotionNoise, build_examples, read_vocab_size
-    from lla_tasks.lla.grammar_loss import GrammarTable
-    from lla_tasks.lla.train import _global_batch, backward_step
-    from lla_tasks.lla.vocab import motion_vocab
-    from lla_tasks.stages.sft import _encode_all, prepare_model
+    from lla_tasks.lla.train import backward_step
 
     cfg = stage_config("sft", params, [])
-    n, k = read_vocab_size(cfg.tokens_dir, cfg.tokenizer_model_dir)
-    examples = build_examples(cfg)
-    model, tok, _, _, _ = prepare_model(cfg, examples, n, k)
-    train, _, _ = _encode_all(tok, examples, cfg)
-    vocab = motion_vocab(tok, n, k)
-    noise = MotionNoise(vocab.code_ids, len(tok), cfg.motion_input_noise)
-    grammar = GrammarTable(vocab, tok, model.get_input_embeddings().weight.shape[0])
-    lengths = np.array([len(ids) for ids, _ in train])
-    batch = _global_batch(0, train, lengths, cfg, tok.pad_token_id, noise)
-    model.train()
+    model, grammar, batch = first_sft_batch(cfg)
     net = wrap_ddp(model, dist)
     assert cfg.grammar_loss_weight > 0  # the gradient compared includes the grammar loss
     loss = backward_step(net, batch, dist, grammar, cfg.grammar_loss_weight)

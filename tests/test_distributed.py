@@ -169,25 +169,13 @@ def _one_process_sft_gradient(block: dict) -> dict:
     the whole first global batch."""
     from lla_tasks.config import from_mapping
     from lla_tasks.lla.config import SftConfig
-    from lla_tasks.lla.data import MotionNoise, build_examples, read_vocab_size
-    from lla_tasks.lla.grammar_loss import GrammarTable, grammar_loss
-    from lla_tasks.lla.train import _global_batch
-    from lla_tasks.lla.vocab import motion_vocab
-    from lla_tasks.stages.sft import _encode_all, prepare_model
+    from lla_tasks.lla.grammar_loss import grammar_loss
+    from tests.sft_batch import first_sft_batch
 
     cfg = from_mapping(SftConfig, {**block, "out_dir": block["out_dir"] + "_w1"})
-    n, k = read_vocab_size(cfg.tokens_dir, cfg.tokenizer_model_dir)
-    examples = build_examples(cfg)
-    model, tok, _, _, _ = prepare_model(cfg, examples, n, k)
-    train, _, _ = _encode_all(tok, examples, cfg)
-    vocab = motion_vocab(tok, n, k)
-    noise = MotionNoise(vocab.code_ids, len(tok), cfg.motion_input_noise)
-    lengths = np.array([len(ids) for ids, _ in train])
-    batch = _global_batch(0, train, lengths, cfg, tok.pad_token_id, noise)
-    model.train()
+    model, grammar, batch = first_sft_batch(cfg)
     out = model(**batch)
-    table = GrammarTable(vocab, tok, model.get_input_embeddings().weight.shape[0])
-    (out.loss + cfg.grammar_loss_weight * grammar_loss(out.logits, batch["labels"], table)
+    (out.loss + cfg.grammar_loss_weight * grammar_loss(out.logits, batch["labels"], grammar)
      ).backward()
     return {"loss": float(out.loss.detach()),
             "grads": {n: p.grad for n, p in model.named_parameters() if p.grad is not None}}
