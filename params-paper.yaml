@@ -586,6 +586,7 @@ student:
     token_embedding: codebook
     learned_embedding_dim: 32
     phase: true
+    lookahead_tokens: 0
     min_log_std: -5.0
     max_log_std: 2.0
   mask:

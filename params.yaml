@@ -440,6 +440,7 @@ student:                    # token-driven CVAE student distilled from the teach
     token_embedding: codebook # frozen tokenizer code vectors (or: learned)
     learned_embedding_dim: 32
     phase: true               # time within the current 0.2 s token (our addition)
+    lookahead_tokens: 0       # next token positions also in g_vocab (0 = paper; our addition)
     min_log_std: -5.0
     max_log_std: 2.0
   mask:                       # M(g_track)

@@ -25,6 +25,7 @@ from lla_tasks.control.student.policy import (
     load_student,
     steps_per_token,
     token_at,
+    token_window,
 )
 from lla_tasks.sim.config import TeacherConfig
 
@@ -101,6 +102,27 @@ def test_codebook_embedding_is_the_frozen_code_vectors() -> None:
         m.embed_tokens(torch.tensor([[K, 0]]))
 
 
+def test_lookahead_embedding_is_the_current_then_the_next_position() -> None:
+    """With one position of lookahead, ids (a, b | c, d) embed as cb0[a] ‖ cb1[b] ‖ cb0[c] ‖
+    cb1[d]; ids of one position only are refused."""
+    m = _model(CvaeConfig(latent_dim=6, prior_hidden=(16,), encoder_hidden=(16,),
+                          decoder_hidden=(16,), lookahead_tokens=1))
+    emb = m.embed_tokens(torch.tensor([[3, 5, 1, 6]]))
+    cb = m.codebooks
+    torch.testing.assert_close(emb[0], torch.cat([cb[0, 3], cb[1, 5], cb[0, 1], cb[1, 6]]))
+    assert m.vocab_dim == _model().vocab_dim + N_CB * D
+    with pytest.raises(ValueError, match="2 positions"):
+        m.embed_tokens(torch.tensor([[3, 5]]))
+    learned = StudentCVAE(CvaeConfig(latent_dim=4, prior_hidden=(8,), encoder_hidden=(8,),
+                                     decoder_hidden=(8,), token_embedding="learned",
+                                     learned_embedding_dim=5, lookahead_tokens=1),
+                          21, 5, 5, None, N_CB, K)
+    e = learned.embed_tokens(torch.tensor([[1, 2, 1, 2]]))
+    torch.testing.assert_close(e[0, :10], e[0, 10:])  # the same (sub-codebook, id) rows
+    with pytest.raises(ValueError, match="lookahead_tokens"):
+        CvaeConfig(lookahead_tokens=-1)
+
+
 def test_learned_embedding_variant_builds() -> None:
     """``token_embedding: learned`` gives a trainable table of N·K rows."""
     cfg = CvaeConfig(latent_dim=4, prior_hidden=(8,), encoder_hidden=(8,), decoder_hidden=(8,),
@@ -167,6 +189,16 @@ def test_token_timing_covers_ten_control_steps_per_token() -> None:
     np.testing.assert_allclose(phase, [0.1, 0.9, 0.0, 0.0, 0.1])
     with pytest.raises(ValueError, match="whole number"):
         steps_per_token(0.25, 0.02)
+
+
+def test_token_window_reads_the_next_positions_and_holds_the_last() -> None:
+    """Rows of a (3, 2) sequence: positions (0, 1), (1, 2), (2, 2 held); no lookahead is the
+    current row alone."""
+    seq = np.array([[10, 11], [20, 21], [30, 31]])
+    np.testing.assert_array_equal(token_window(seq, np.array([0, 1, 2]), 1),
+                                  [[10, 11, 20, 21], [20, 21, 30, 31], [30, 31, 30, 31]])
+    np.testing.assert_array_equal(token_window(seq, np.array([1]), 0), [[20, 21]])
+    assert token_window(seq, np.array([0]), 3).shape == (1, 8)
 
 
 # ---------------------------------------------------------------------- with physics
@@ -294,6 +326,39 @@ def test_runtime_executes_tokens_without_any_reference(sim, student_dir, monkeyp
     path = write_rollout_mcap(student_dir / "run.mcap", res.sim, res.record,
                               {"clip_id": "command", "controller": res.executor})
     assert path.stat().st_size > 0
+
+
+@pytest.mark.parametrize("lookahead", [0, 1])
+def test_runtime_feeds_the_next_token_only_with_lookahead(tmp_path, sim, teacher_path, clips,
+                                                          clip_tokens, codebooks, lookahead,
+                                                          monkeypatch) -> None:
+    """A student trained (DAgger) with ``lookahead_tokens`` L receives, at run-time step t,
+    the codes of positions p … p + L with p = (t + 1) // 10, the last one held."""
+    from lla_tasks.control.student.policy import StudentPolicy
+    from lla_tasks.control.student.runtime import TokenRuntime
+
+    cfg = from_mapping(StudentConfig, {**TINY_STUDENT,
+                                       "cvae": {**TINY_STUDENT["cvae"],
+                                                "lookahead_tokens": lookahead},
+                                       "dagger": {**TINY_STUDENT["dagger"], "iterations": 1}})
+    train_student(cfg, teacher_path, clips, clip_tokens, codebooks, 0.2, tmp_path)
+    policy = load_student(tmp_path / "policy.pt")
+    assert policy.lookahead == lookahead
+    seen: list[np.ndarray] = []
+    act = StudentPolicy.act
+
+    def spy(self, prop, ids, phase, goal=None):
+        seen.append(np.asarray(ids).copy())
+        return np.zeros_like(act(self, prop, ids, phase, goal))  # hold the nominal pose
+
+    monkeypatch.setattr(StudentPolicy, "act", spy)
+    tokens = np.array([[0, 1], [2, 3], [4, 5]])
+    TokenRuntime(sim, policy, 0.6, 60.0).run(tokens)
+    assert len(seen) == 30
+    for t in (0, 8, 9, 18, 19, 29):
+        p = min((t + 1) // 10, 2)
+        expected = [tokens[p]] + ([tokens[min(p + 1, 2)]] if lookahead else [])
+        np.testing.assert_array_equal(seen[t], np.concatenate(expected)[None], err_msg=f"t={t}")
 
 
 def test_runtime_fall_detection_without_a_reference(sim, student_dir) -> None:

@@ -70,6 +70,13 @@ class CvaeConfig:
     """Append the phase within the current token's 0.2 s (0 … 1) to g_vocab. Known at run
     time from the step counter; without it the ten control steps of a token see the same
     command. (Our addition to the paper's g_vocab.)"""
+    lookahead_tokens: int = 0
+    """How many token positions after the current one also enter g_vocab (their code
+    vectors, concatenated after the current token's; past the end the last token is held).
+    0 is the paper's g_vocab (the current token only). With 1 the student sees the next
+    0.2 s coming and can start a movement before its token begins instead of a token late.
+    The whole sequence is known before execution (the language model emits it first), so
+    this reads nothing the run-time path lacks. (Our addition.)"""
     min_log_std: float = -5.0
     """Lower clamp of the predicted log σ (prior and encoder)."""
     max_log_std: float = 2.0
@@ -78,6 +85,8 @@ class CvaeConfig:
     def __post_init__(self) -> None:
         if self.latent_dim < 1 or self.learned_embedding_dim < 1:
             raise ValueError("`latent_dim` and `learned_embedding_dim` must be >= 1")
+        if self.lookahead_tokens < 0:
+            raise ValueError(f"`lookahead_tokens` must be >= 0, got {self.lookahead_tokens}")
         for name in ("prior_hidden", "encoder_hidden", "decoder_hidden"):
             if not getattr(self, name) or min(getattr(self, name)) < 1:
                 raise ValueError(f"`{name}` must be a non-empty list of widths >= 1")

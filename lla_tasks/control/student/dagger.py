@@ -45,6 +45,7 @@ from lla_tasks.control.student.policy import (
     save_policy,
     steps_per_token,
     token_at,
+    token_window,
 )
 from lla_tasks.io.atomic import atomic_path
 
@@ -72,14 +73,16 @@ class ClipTokens:
     human: tuple[np.ndarray, ...]
     """``(S_c, N)`` human-side ids per clip (same motion, human encoder)."""
 
-    def lookup(self, clip: np.ndarray, frame: np.ndarray, spt: int
+    def lookup(self, clip: np.ndarray, frame: np.ndarray, spt: int, lookahead: int = 0
                ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Robot ids, human ids ``(B, N)`` and phase ``(B,)`` at environment (clip, frame)."""
+        """Robot ids, human ids ``(B, (1 + lookahead)·N)`` (:func:`~.policy.token_window`)
+        and phase ``(B,)`` at environment (clip, frame)."""
         out = []
         for side in (self.robot, self.human):
             lengths = np.array([len(side[c]) for c in clip])
             pos, phase = token_at(frame, spt, lengths)
-            out.append(np.stack([side[c][p] for c, p in zip(clip, pos, strict=True)]))
+            out.append(np.concatenate([token_window(side[c], np.array([p]), lookahead)
+                                       for c, p in zip(clip, pos, strict=True)]))
         return out[0], out[1], phase
 
 
@@ -90,8 +93,8 @@ class DaggerData:
     prop: np.ndarray  # (M, 6 + 3 nj) float32 s_t
     goal: np.ndarray  # (M, 2 nj + 9) float32 g_track
     action: np.ndarray  # (M, nj) float32 teacher action (normalised units)
-    ids_robot: np.ndarray  # (M, N) int16
-    ids_human: np.ndarray  # (M, N) int16
+    ids_robot: np.ndarray  # (M, W·N) int16, W = 1 + lookahead token positions
+    ids_human: np.ndarray  # (M, W·N) int16
     phase: np.ndarray  # (M,) float32
 
     def __len__(self) -> int:
@@ -129,7 +132,7 @@ def collect(env, teacher, model: StudentCVAE, tokens: ClipTokens, beta: float, s
     ended = falls = teacher_steps = 0
     for _ in range(steps):
         a_t = teacher.act(obs)  # (N, nj)
-        ids_r, ids_h, phase = tokens.lookup(env.clip, env.frame, spt)
+        ids_r, ids_h, phase = tokens.lookup(env.clip, env.frame, spt, model.window - 1)
         a_s = model.act(torch.as_tensor(obs[:, :p]), torch.as_tensor(ids_r.astype(np.int64)),
                         torch.as_tensor(phase, dtype=torch.float32)).numpy()
         use_teacher = rng.random(len(obs)) < beta

@@ -6,12 +6,13 @@ Inputs per sample (``B`` rows):
   :mod:`lla_tasks.sim.observations`);
 - ``goal`` ``(B, 2 nj + 9)``: tracking goal g_track (only where the keep mask is 1);
 - ``keep`` ``(B, 2 nj + 9)``: 0/1 keep mask of M (:mod:`~.masking`);
-- ``ids`` ``(B, N)``: the current token position's N code ids;
+- ``ids`` ``(B, W·N)``: the N code ids of the current token position, then of the next
+  ``W − 1 = cfg.lookahead_tokens`` positions (:func:`~.policy.token_window`);
 - ``phase`` ``(B,)``: time within the current token, 0 … 1.
 
 Networks (ŝ, ĝ normalised with statistics of the aggregated data)::
 
-    g_vocab = [where(keep, ĝ, 0), keep, emb(ids), phase]
+    g_vocab = [where(keep, ĝ, 0), keep, emb(ids_t), …, emb(ids_t+L), phase]
     prior    ρ(z | s, g_vocab) = N(μ_ρ, σ_ρ)
     encoder  E(z | s, g_track) = N(μ_ρ + μ_E, σ_E)         (residual to the prior's mean)
     decoder  D(a | s, z)       (deterministic mean action, normalised units)
@@ -70,6 +71,7 @@ class StudentCVAE(nn.Module):
         super().__init__()
         self.cfg, self.num_joints = cfg, num_joints
         self.num_codebooks, self.codebook_size = num_codebooks, codebook_size
+        self.window = 1 + cfg.lookahead_tokens
         goal_dim = 2 * num_joints + 9
         if cfg.token_embedding == "codebook":
             if codebooks is None or tuple(codebooks.shape[:2]) != (num_codebooks, codebook_size):
@@ -82,7 +84,7 @@ class StudentCVAE(nn.Module):
             self.codebooks = None
             self.embedding = nn.Embedding(num_codebooks * codebook_size, cfg.learned_embedding_dim)
             tok_dim = num_codebooks * cfg.learned_embedding_dim
-        self.vocab_dim = 2 * goal_dim + tok_dim + int(cfg.phase)
+        self.vocab_dim = 2 * goal_dim + self.window * tok_dim + int(cfg.phase)
         h, z = cfg, cfg.latent_dim
         self.prior = mlp(prop_dim + self.vocab_dim, h.prior_hidden, 2 * z, h.activation)
         self.encoder = mlp(prop_dim + goal_dim, h.encoder_hidden, 2 * z, h.activation)
@@ -100,14 +102,18 @@ class StudentCVAE(nn.Module):
         self.goal_std.copy_(goal.std(0).clamp_min(floor))
 
     def embed_tokens(self, ids: Tensor) -> Tensor:
-        """``(B, N)`` code ids → ``(B, tok_dim)``."""
+        """``(B, W·N)`` code ids (W token positions of N codes) → ``(B, W·tok_dim)``."""
         ids = ids.long()
+        n, w = self.num_codebooks, self.window
+        if ids.ndim != 2 or ids.shape[1] != w * n:
+            raise ValueError(f"token ids must have shape (B, {w * n}) ({w} positions x {n} "
+                             f"codes), got {tuple(ids.shape)}")
         if int(ids.min()) < 0 or int(ids.max()) >= self.codebook_size:
             raise ValueError(f"token ids must be in [0, {self.codebook_size})")
         if self.codebooks is not None:
-            parts = [self.codebooks[i, ids[:, i]] for i in range(self.num_codebooks)]
+            parts = [self.codebooks[j % n, ids[:, j]] for j in range(w * n)]
             return torch.cat(parts, dim=-1)
-        offset = torch.arange(self.num_codebooks, device=ids.device) * self.codebook_size
+        offset = (torch.arange(w * n, device=ids.device) % n) * self.codebook_size
         return self.embedding(ids + offset).flatten(1)
 
     def _split(self, out: Tensor) -> tuple[Tensor, Tensor]:

@@ -26,8 +26,8 @@ from lla_tasks.control.student.model import StudentCVAE
 from lla_tasks.io.atomic import atomic_path
 from lla_tasks.sim.config import SimConfig
 
-__all__ = ["steps_per_token", "token_at", "StudentPolicy", "StudentController", "save_policy",
-           "load_student", "POLICY_FILE"]
+__all__ = ["steps_per_token", "token_at", "token_window", "StudentPolicy", "StudentController",
+           "save_policy", "load_student", "POLICY_FILE"]
 
 POLICY_FILE = "policy.pt"
 
@@ -56,6 +56,19 @@ def token_at(step: np.ndarray, spt: int, num_tokens: np.ndarray
     return pos, (target % spt) / float(spt)
 
 
+def token_window(seq: np.ndarray, pos: np.ndarray, lookahead: int) -> np.ndarray:
+    """Ids ``(B, (1 + lookahead)·N)`` of positions ``pos … pos + lookahead`` of ``seq``.
+
+    Args:
+        seq: ``(S, N)`` token ids of one sequence.
+        pos: ``(B,)`` current positions (``0 … S − 1``).
+        lookahead: Positions after the current one; past the end the last one is held.
+    """
+    seq = np.asarray(seq)
+    idx = np.minimum(np.asarray(pos, np.int64)[:, None] + np.arange(lookahead + 1), len(seq) - 1)
+    return seq[idx].reshape(len(idx), -1)
+
+
 class StudentPolicy:
     """A trained student: ``act(prop, ids, phase, goal=None) → (N, nj)`` normalised actions.
 
@@ -75,6 +88,7 @@ class StudentPolicy:
         self.steps_per_token = int(state["steps_per_token"])
         self.num_codebooks = int(state["num_codebooks"])
         self.codebook_size = int(state["codebook_size"])
+        self.lookahead = self.cvae_cfg.lookahead_tokens
         codebooks = state["model"].get("codebooks")
         self.model = StudentCVAE(self.cvae_cfg, self.prop_dim, self.num_joints,
                                  int(state["num_actions"]), codebooks, self.num_codebooks,
@@ -85,7 +99,8 @@ class StudentPolicy:
     @torch.no_grad()
     def act(self, prop: np.ndarray, ids: np.ndarray, phase: np.ndarray,
             goal: np.ndarray | None = None) -> np.ndarray:
-        """Actions ``(N, nj)`` float64 for ``prop`` ``(N, 6 + 3 nj)``, ``ids`` ``(N, N_cb)``,
+        """Actions ``(N, nj)`` float64 for ``prop`` ``(N, 6 + 3 nj)``, ``ids``
+        ``(N, (1 + lookahead)·N_cb)`` (:func:`token_window`),
         ``phase`` ``(N,)``; ``goal`` ``(N, 2 nj + 9)`` only for the unmasked mode."""
         t = lambda x: torch.as_tensor(np.asarray(x, np.float32), device=self.device)  # noqa: E731
         ids_t = torch.as_tensor(np.asarray(ids, np.int64), device=self.device)
@@ -114,9 +129,12 @@ class StudentController:
         self.name = f"student ({'tokens only' if mode == 'tokens' else 'g_track unmasked'})"
 
     def ids(self, clip: np.ndarray, frame: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Ids ``(N, N_cb)`` and phase ``(N,)`` of environments at (clip, frame)."""
+        """Ids ``(N, (1 + lookahead)·N_cb)`` and phase ``(N,)`` of environments at
+        (clip, frame)."""
         pos, phase = token_at(frame, self.policy.steps_per_token, self.lengths[clip])
-        return np.stack([self.tokens[c][p] for c, p in zip(clip, pos, strict=True)]), phase
+        la = self.policy.lookahead
+        return np.concatenate([token_window(self.tokens[c], np.array([p]), la)
+                               for c, p in zip(clip, pos, strict=True)]), phase
 
     def __call__(self, obs: dict[str, np.ndarray], env: Any) -> np.ndarray:
         p = self.policy.prop_dim

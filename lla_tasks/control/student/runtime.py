@@ -3,7 +3,8 @@
 There is no reference motion anywhere in this path: no ``ReferenceLibrary``, no tracking
 goal, no reference-relative termination. The robot starts in the nominal standing pose
 (soles on the floor, at rest); at control step t the student sees s_t, the current token
-position's codes and the phase (:func:`~.policy.token_at`); each token position lasts
+position's codes (and, with ``cvae.lookahead_tokens``, the next positions' codes:
+:func:`~.policy.token_window`) and the phase (:func:`~.policy.token_at`); each token position lasts
 ``steps_per_token`` control steps, so S tokens run ``S · steps_per_token`` steps (0.2 s each).
 
 Fall detection without a reference: the anchor (torso) below ``fall_height_fraction`` of its
@@ -23,7 +24,7 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from lla_tasks.control.student.policy import StudentPolicy, token_at
+from lla_tasks.control.student.policy import StudentPolicy, token_at, token_window
 from lla_tasks.sim import observations as obs_terms
 from lla_tasks.sim.env import pd_step, set_state
 from lla_tasks.sim.model import SimModel
@@ -135,7 +136,8 @@ class TokenRuntime:
             state = self._state()
             prop = obs_terms.proprioception(state, sim.root_index, last)  # (1, 6 + 3 nj)
             pos, phase = token_at(np.array([t]), spt, np.array([len(ids_all)]))
-            a = self.policy.act(prop, ids_all[pos], phase)  # (1, nj)
+            ids = token_window(ids_all, pos, self.policy.lookahead)  # (1, W·N)
+            a = self.policy.act(prop, ids, phase)  # (1, nj)
             target = sim.nominal_q + sim.action_scale * a[0]
             pd_step(m, d, target, sim.decimation)
             last, steps = a, steps + 1
