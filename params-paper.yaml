@@ -583,6 +583,7 @@ student:
     - 128
     activation: elu
     kl_weight: 0.01
+    prior_imitation_weight: 0.0
     token_embedding: codebook
     learned_embedding_dim: 32
     phase: true

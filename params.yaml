@@ -437,6 +437,7 @@ student:                    # token-driven CVAE student distilled from the teach
     decoder_hidden: [512, 256, 128]
     activation: elu
     kl_weight: 0.01           # lambda_KL
+    prior_imitation_weight: 0.0 # lambda_P: imitation on the acting path D(s, mu_prior) (our addition)
     token_embedding: codebook # frozen tokenizer code vectors (or: learned)
     learned_embedding_dim: 32
     phase: true               # time within the current 0.2 s token (our addition)

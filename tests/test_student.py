@@ -102,6 +102,57 @@ def test_codebook_embedding_is_the_frozen_code_vectors() -> None:
         m.embed_tokens(torch.tensor([[K, 0]]))
 
 
+def test_prior_action_of_the_training_path_is_the_tokens_only_action() -> None:
+    """``forward``'s ``action_prior`` with the goal fully masked is exactly what ``act`` does
+    with tokens only: λ_P trains the run-time action itself."""
+    m, nj, b = _model(), 5, 6
+    prop, goal = torch.randn(b, 6 + 3 * nj), torch.randn(b, 2 * nj + 9)
+    ids, phase = torch.randint(0, K, (b, N_CB)), torch.rand(b)
+    out = m(prop, goal, torch.zeros(b, 2 * nj + 9), ids, phase, noise=torch.zeros(b, 6))
+    torch.testing.assert_close(out["action_prior"], m.act(prop, ids, phase))
+
+
+def _token_task(n: int, nj: int, seed: int):
+    """Samples whose teacher action is a fixed function of the token ids alone (per-id
+    offsets on the joints), so that only the tokens tell the actions apart."""
+    from lla_tasks.control.student.dagger import DaggerData
+
+    rng = np.random.default_rng(seed)
+    ids = rng.integers(0, K, (n, N_CB))
+    table = rng.normal(0.0, 1.0, (N_CB, K, nj))
+    action = table[0, ids[:, 0]] + table[1, ids[:, 1]]
+    return DaggerData(prop=rng.normal(0, 1, (n, 6 + 3 * nj)).astype(np.float32),
+                      goal=np.concatenate([action, rng.normal(0, 1, (n, nj + 9))], 1
+                                          ).astype(np.float32),
+                      action=action.astype(np.float32), ids_robot=ids.astype(np.int16),
+                      ids_human=ids.astype(np.int16),
+                      phase=rng.random(n).astype(np.float32))
+
+
+def test_prior_imitation_makes_tokens_only_actions_follow_the_tokens() -> None:
+    """On a task where the goal gives the action away and the tokens determine it too, the
+    encoder path alone leaves the tokens-only action far off; adding λ_P = 1 brings its error
+    well below that (same data, seed and steps)."""
+    from lla_tasks.control.student.dagger import train_epochs
+
+    nj, data = 5, _token_task(1024, 5, 0)
+    errors = {}
+    for weight in (0.0, 1.0):
+        cfg = from_mapping(StudentConfig, {
+            "cvae": {"latent_dim": 8, "prior_hidden": [64], "encoder_hidden": [64],
+                     "decoder_hidden": [64], "prior_imitation_weight": weight},
+            "dagger": {"epochs": 30, "batch_size": 128, "lr": 3e-3}})
+        m = _model(cfg.cvae, nj)
+        opt = torch.optim.Adam(m.parameters(), lr=cfg.dagger.lr)
+        train_epochs(m, opt, data, cfg, torch.Generator().manual_seed(0))
+        a = m.act(torch.from_numpy(data.prop), torch.from_numpy(data.ids_robot.astype(np.int64)),
+                  torch.from_numpy(data.phase))
+        errors[weight] = float(((a - torch.from_numpy(data.action)) ** 2).sum(-1).mean())
+    spread = float((data.action ** 2).sum(-1).mean())  # error of always acting 0
+    assert errors[1.0] < 0.4 * spread, errors
+    assert errors[1.0] < 0.5 * errors[0.0], errors
+
+
 def test_lookahead_embedding_is_the_current_then_the_next_position() -> None:
     """With one position of lookahead, ids (a, b | c, d) embed as cb0[a] ‖ cb1[b] ‖ cb0[c] ‖
     cb1[d]; ids of one position only are refused."""

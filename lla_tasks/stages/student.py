@@ -275,8 +275,11 @@ def _plot_curves(csv_path: Path, png: Path) -> None:
     it = [int(r["iteration"]) for r in rows]
     col = lambda k: [float(r[k]) if r[k] not in ("", "nan") else np.nan for r in rows]  # noqa
     fig, ax = plt.subplots(1, 3, figsize=(12, 3.2))
-    ax[0].plot(it, col("imitation_loss"))
+    ax[0].plot(it, col("imitation_loss"), label="encoder path D(s, z~E)")
+    if rows and "prior_imitation_loss" in rows[0]:
+        ax[0].plot(it, col("prior_imitation_loss"), label="acting path D(s, μ_ρ)")
     ax[0].set(title="imitation ‖a_T − a_S‖²", xlabel="DAgger iteration", yscale="log")
+    ax[0].legend()
     ax[1].plot(it, col("kl"))
     ax[1].set(title="KL(E ‖ ρ)", xlabel="DAgger iteration")
     ax[2].plot(it, col("eval_success"), label="tokens-only success")

@@ -59,6 +59,13 @@ class CvaeConfig:
     """Hidden activation (the teacher's)."""
     kl_weight: float = 0.01
     """λ_KL of ‖a_T − a_S‖² + λ_KL·KL(E ‖ ρ) (sums over action and latent dimensions)."""
+    prior_imitation_weight: float = 0.0
+    """λ_P of an extra imitation term on the run-time action, ``λ_P·‖a_T − D(s, μ_ρ)‖²``: the
+    decoder fed the prior's mean (what tokens-only execution uses) instead of the encoder's
+    sample. The paper's a^vocab is "sampled from D(a | s, g_vocab)"; with only the encoder
+    path trained, the posterior carries the motion and the prior's mean, pulled by λ_KL
+    alone, decodes to standing still. 0 = the encoder path only (MaskedMimic's training).
+    (Our reading / addition.)"""
     token_embedding: Literal["codebook", "learned"] = "codebook"
     """``codebook``: the tokenizer's frozen code vectors of the N codes, concatenated (N·d):
     tokens that mean similar motion are close, and a token the executable clips rarely show
@@ -85,6 +92,8 @@ class CvaeConfig:
     def __post_init__(self) -> None:
         if self.latent_dim < 1 or self.learned_embedding_dim < 1:
             raise ValueError("`latent_dim` and `learned_embedding_dim` must be >= 1")
+        if self.kl_weight < 0 or self.prior_imitation_weight < 0:
+            raise ValueError("`kl_weight` and `prior_imitation_weight` must be >= 0")
         if self.lookahead_tokens < 0:
             raise ValueError(f"`lookahead_tokens` must be >= 0, got {self.lookahead_tokens}")
         for name in ("prior_hidden", "encoder_hidden", "decoder_hidden"):

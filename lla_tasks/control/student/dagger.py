@@ -9,7 +9,8 @@ One iteration i (Ross et al. 2011, with the teacher as the expert):
    condition, z = μ_ρ); every visited state is labelled with the teacher's action;
 3. aggregate the new samples with all earlier ones (capped at ``max_samples``, oldest out);
 4. refit the input statistics and train ``epochs`` passes of
-   ``‖a_T − D(s, z)‖² + λ_KL·KL(E ‖ ρ)`` with masks M drawn per sample;
+   ``‖a_T − D(s, z)‖² + λ_KL·KL(E ‖ ρ) [+ λ_P·‖a_T − D(s, μ_ρ)‖²]`` with masks M drawn per
+   sample;
 5. roll the student out tokens-only on ``eval_clips`` training clips (success, MPJPE);
 6. checkpoint: ``checkpoints/data_<i>.npz`` (this iteration's samples) then
    ``checkpoints/iter_<i>.pt`` (weights, optimiser, curves so far).
@@ -55,8 +56,8 @@ __all__ = ["beta_schedule", "ClipTokens", "DaggerData", "collect", "train_epochs
 log = logging.getLogger(__name__)
 
 CURVE_COLUMNS = ("iteration", "beta", "teacher_share", "samples", "dataset", "imitation_loss",
-                 "kl", "rollout_episodes", "rollout_fall_rate", "eval_success",
-                 "eval_mpjpe_mm", "eval_survival", "seconds")
+                 "prior_imitation_loss", "kl", "rollout_episodes", "rollout_fall_rate",
+                 "eval_success", "eval_mpjpe_mm", "eval_survival", "seconds")
 
 
 def beta_schedule(cfg: DaggerConfig, iteration: int) -> float:
@@ -153,7 +154,9 @@ def collect(env, teacher, model: StudentCVAE, tokens: ClipTokens, beta: float, s
 
 def train_epochs(model: StudentCVAE, opt: torch.optim.Optimizer, data: DaggerData,
                  cfg: StudentConfig, generator: torch.Generator) -> dict:
-    """Refit the normaliser, then ``cfg.dagger.epochs`` passes over ``data``; mean losses."""
+    """Refit the normaliser, then ``cfg.dagger.epochs`` passes over ``data``; mean losses
+    (``imitation_loss`` of the encoder path, ``prior_imitation_loss`` of the acting path
+    D(s, μ_ρ), logged whether or not λ_P trains it, and ``kl``)."""
     d = cfg.dagger
     prop, goal = torch.from_numpy(data.prop), torch.from_numpy(data.goal)
     act, phase = torch.from_numpy(data.action), torch.from_numpy(data.phase)
@@ -161,7 +164,7 @@ def train_epochs(model: StudentCVAE, opt: torch.optim.Optimizer, data: DaggerDat
     ids_h = torch.from_numpy(data.ids_human.astype(np.int64))
     model.set_normalizer(prop, goal)
     model.train()
-    sums, n = np.zeros(2), 0
+    sums, n = np.zeros(3), 0
     for _ in range(d.epochs):
         order = torch.randperm(len(data), generator=generator)
         for lo in range(0, len(data), d.batch_size):
@@ -173,15 +176,19 @@ def train_epochs(model: StudentCVAE, opt: torch.optim.Optimizer, data: DaggerDat
             out = model(prop[b], goal[b], keep, ids, phase[b], noise)
             imitation = ((out["action"] - act[b]) ** 2).sum(-1).mean()
             kl = out["kl"].mean()
+            prior_imitation = ((out["action_prior"] - act[b]) ** 2).sum(-1).mean()
             loss = imitation + model.cfg.kl_weight * kl
+            if model.cfg.prior_imitation_weight > 0:
+                loss = loss + model.cfg.prior_imitation_weight * prior_imitation
             opt.zero_grad()
             loss.backward()
             torch.nn.utils.clip_grad_norm_(model.parameters(), d.max_grad_norm)
             opt.step()
-            sums += [imitation.item(), kl.item()]
+            sums += [imitation.item(), kl.item(), prior_imitation.item()]
             n += 1
     model.eval()
-    return {"imitation_loss": float(sums[0] / n), "kl": float(sums[1] / n)}
+    return {"imitation_loss": float(sums[0] / n), "kl": float(sums[1] / n),
+            "prior_imitation_loss": float(sums[2] / n)}
 
 
 def latest_checkpoint(out_dir: str | Path) -> Path | None:

@@ -17,8 +17,10 @@ Networks (ŝ, ĝ normalised with statistics of the aggregated data)::
     encoder  E(z | s, g_track) = N(μ_ρ + μ_E, σ_E)         (residual to the prior's mean)
     decoder  D(a | s, z)       (deterministic mean action, normalised units)
 
-Training: z = μ_ρ + μ_E + σ_E ε, loss ‖a_T − D(s, z)‖² + λ_KL·KL(E ‖ ρ). Acting: tokens
-only, z = μ_ρ; with the goal unmasked, z = μ_ρ + μ_E (the posterior mean).
+Training: z = μ_ρ + μ_E + σ_E ε, loss ‖a_T − D(s, z)‖² + λ_KL·KL(E ‖ ρ)
++ λ_P·‖a_T − D(s, μ_ρ)‖² (the last term, ``cvae.prior_imitation_weight``, trains the run-time
+action directly). Acting: tokens only, z = μ_ρ; with the goal unmasked, z = μ_ρ + μ_E (the
+posterior mean).
 """
 
 from __future__ import annotations
@@ -147,7 +149,8 @@ class StudentCVAE(nn.Module):
                 noise: Tensor | None = None) -> dict[str, Tensor]:
         """The training path: actions decoded from the encoder's sample, and the KL.
 
-        Returns ``action`` ``(B, nj)``, ``kl`` ``(B,)`` and the four distribution parameters.
+        Returns ``action`` ``(B, nj)``, ``action_prior`` ``(B, nj)`` (decoded from the prior's
+        mean, the acting path), ``kl`` ``(B,)`` and the four distribution parameters.
         ``noise`` ``(B, z)``: the ε of the reparametrisation (drawn when ``None``).
         """
         s, g = self.normalise(prop, goal)
@@ -157,6 +160,7 @@ class StudentCVAE(nn.Module):
         eps = torch.randn_like(mu_e) if noise is None else noise
         z = mu_e + torch.exp(ls_e) * eps
         return {"action": self.decoder(torch.cat([s, z], -1)),
+                "action_prior": self.decoder(torch.cat([s, mu_p], -1)),
                 "kl": gaussian_kl(mu_e, ls_e, mu_p, ls_p),
                 "mu_prior": mu_p, "log_std_prior": ls_p, "mu_enc": mu_e, "log_std_enc": ls_e}
 
