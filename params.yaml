@@ -253,7 +253,7 @@ tokenizer:                  # dual-branch VQ-VAE, implicit partitioning (N sub-c
   downsample: 4             # 20 fps -> one token position per 0.2 s
   window: 64
   batch_size: 32
-  steps: 800
+  steps: 2000               # 800 decoded one-armed waves as two-armed (held-out robot 39 mm; 2000: 4 mm)
   lr: 0.001
   warmup_steps: 50
   lr_decay_start: 0.6
@@ -424,7 +424,7 @@ student:                    # token-driven CVAE student distilled from the teach
   robot: unitree_g1
   retarget_dir: data/retarget
   filter_dir: data/filter   # executable clips; every retargeted clip when the filter kept none
-  train_clips: executable  # executable (paper) | retargeted: every retargeted train clip
+  train_clips: retargeted  # executable (paper) | retargeted: every retargeted train clip (see the config doc)
   tokens_dir: data/tokens
   tokenizer_model_dir: models/tokenizer
   teacher_dir: models/teacher
@@ -437,11 +437,11 @@ student:                    # token-driven CVAE student distilled from the teach
     decoder_hidden: [512, 256, 128]
     activation: elu
     kl_weight: 0.01           # lambda_KL
-    prior_imitation_weight: 0.0 # lambda_P: imitation on the acting path D(s, mu_prior) (our addition)
+    prior_imitation_weight: 1.0 # lambda_P: imitation on the acting path D(s, mu_prior) (our addition)
     token_embedding: codebook # frozen tokenizer code vectors (or: learned)
     learned_embedding_dim: 32
     phase: true               # time within the current 0.2 s token (our addition)
-    lookahead_tokens: 0       # next token positions also in g_vocab (0 = paper; our addition)
+    lookahead_tokens: 1       # next token positions also in g_vocab (0 = paper; our addition)
     min_log_std: -5.0
     max_log_std: 2.0
   mask:                       # M(g_track)
@@ -449,13 +449,13 @@ student:                    # token-driven CVAE student distilled from the teach
     term_prob: 0.25           # each of q, qdot, root pos, root rot masked
     dim_prob: 0.1             # each remaining dimension masked
   dagger:
-    iterations: 12
+    iterations: 20
     num_envs: 32
     steps_per_iteration: 100
     beta_start: 1.0
     beta_decay: 0.5           # beta_i = beta_start * beta_decay^i
     beta_min: 0.0
-    epochs: 4
+    epochs: 2                 # over the aggregated data each iteration (4: 1.5x the time, no better)
     batch_size: 512
     lr: 0.001
     max_grad_norm: 1.0

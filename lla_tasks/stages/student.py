@@ -1,9 +1,9 @@
 """``lla student``: distil the teacher into the token-driven student, then compare executors.
 
-Training clips (``train_clips``): the executable clips of
-``<filter_dir>/<robot>/executable.parquet`` in the train split (default, the paper; every
-retargeted clip when the filter kept none or has not run, as the tokenizer stage does), or
-every retargeted clip of the train split; each with its robot- and human-side tokens from
+Training clips (``train_clips``): every retargeted clip of the train split (default), or the
+executable clips of ``<filter_dir>/<robot>/executable.parquet`` in the train split (the
+paper's setting, ``params-paper.yaml``; every retargeted clip when the filter kept none or has
+not run, as the tokenizer stage does); each with its robot- and human-side tokens from
 ``<tokens_dir>``.
 DAgger (:mod:`lla_tasks.control.student.dagger`) writes under ``<out_dir>/<robot>/``::
 

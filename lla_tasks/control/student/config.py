@@ -168,10 +168,11 @@ class StudentConfig:
     """Training clips: ``executable`` = the filter's executable clips (the paper's G1-executable
     subset); ``retargeted`` = every retargeted clip of the train split with robot tokens (DAgger
     labels every state the rollouts visit, so clips the teacher cannot finish still teach what
-    the tokens mean). Evaluation stays on the held-out executable clips either way. Measured on
-    the default data (4 of 96 clips executable): ``retargeted`` made the held-out executable
-    clip's run-time execution succeed (0 -> 1) but halved the success of executing the
-    language model's held-out responses (LLA-SFT 0.458 -> 0.208), so it is not the default."""
+    the tokens mean). Evaluation stays on the held-out executable clips either way. On the
+    default data the filter keeps 4 of 96 clips: 3 training clips are too few for the student to
+    execute an unseen clip even with g_track unmasked (survival 0.22 on ``syn_0008``), while the
+    72 retargeted ones give 1.0 (with ``prior_imitation_weight`` 1, ``lookahead_tokens`` 1 and
+    20 DAgger iterations, tokens-only 1.0 at 31.8 mm against the teacher's 30.1 mm)."""
     tokens_dir: str = "data/tokens"
     """Tokenizer export (``robot/<clip>.npy`` and ``human/<clip>.npy``, ``tokens.parquet``)."""
     tokenizer_model_dir: str = "models/tokenizer"
