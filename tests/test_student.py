@@ -339,11 +339,12 @@ def test_controller_tokens_mode_ignores_a_poisoned_reference(sim, student_dir, c
     obs = env.observations()
     poisoned = {"policy": obs["policy"].copy()}
     poisoned["policy"][:, policy.prop_dim:] = np.nan
-    ctrl = StudentController(policy, clip_tokens.robot, "tokens")
+    by_clip = {c: t for (c, _), t in zip(clips, clip_tokens.robot, strict=True)}
+    ctrl = StudentController(policy, by_clip, "tokens")
     a, b = ctrl(obs, env), ctrl(poisoned, env)
     assert np.all(np.isfinite(b))
     np.testing.assert_array_equal(a, b)
-    unmasked = StudentController(policy, clip_tokens.robot, "unmasked")(obs, env)
+    unmasked = StudentController(policy, by_clip, "unmasked")(obs, env)
     assert unmasked.shape == a.shape and not np.array_equal(unmasked, a)
 
 
@@ -377,6 +378,35 @@ def test_runtime_executes_tokens_without_any_reference(sim, student_dir, monkeyp
     path = write_rollout_mcap(student_dir / "run.mcap", res.sim, res.record,
                               {"clip_id": "command", "controller": res.executor})
     assert path.stat().st_size > 0
+
+
+def test_controller_gets_each_clips_own_tokens_in_any_batching(sim, student_dir, clips,
+                                                                 clip_tokens) -> None:
+    """``rollout_clips`` in batches of one clip, two episodes each, reorders environments;
+    every step's ids are still the tokens of the clip that environment tracks."""
+    from lla_tasks.sim.reference import ReferenceMotion
+    from lla_tasks.sim.rollout import rollout_clips
+
+    policy = load_student(student_dir / "unitree_g1" / "policy.pt")
+    refs = [ReferenceMotion.from_qpos(sim, q, 50.0, c) for c, q in clips]
+    by_clip = {c: t for (c, _), t in zip(clips, clip_tokens.robot, strict=True)}
+    ctrl = StudentController(policy, by_clip, "tokens")
+    seen: list[tuple[str, np.ndarray, np.ndarray]] = []
+    ids = ctrl.ids
+
+    def spy(clip_ids, frame):
+        out = ids(clip_ids, frame)
+        seen.extend((c, f, row) for c, f, row in zip(clip_ids, frame, out[0], strict=True))
+        return out
+
+    ctrl.ids = spy
+    rollout_clips(sim, policy.sim_config, refs, ctrl, 1e9, batch_size=1, episodes=2)
+    assert {c for c, _, _ in seen} == {"stand", "wave"}
+    for c, f, row in seen:
+        p = min((int(f) + 1) // 10, len(by_clip[c]) - 1)
+        np.testing.assert_array_equal(row[:N_CB], by_clip[c][p])
+    with pytest.raises(KeyError, match="no tokens"):
+        StudentController(policy, {}, "tokens").ids(["stand"], np.array([0]))
 
 
 @pytest.mark.parametrize("lookahead", [0, 1])

@@ -219,7 +219,7 @@ def evaluate(cfg: StudentConfig, teacher_path: Path, policy_path: Path, tok: Any
     rows = {"teacher": _row("teacher (dense reference)", rollout_clips(
         sim, sim_cfg, refs, PolicyController(teacher), thr, seed=seed))}
     for key, mode in (("student_tokens", "tokens"), ("student_unmasked", "unmasked")):
-        ctrl = StudentController(policy, tokens.robot, mode)
+        ctrl = StudentController(policy, dict(zip(clip_ids, tokens.robot, strict=True)), mode)
         rows[key] = _row(ctrl.name, rollout_clips(sim, sim_cfg, refs, ctrl, thr, seed=seed))
     rows["decode_track"] = _decode_track(sim, sim_cfg, teacher, tok, refs, tokens, cfg)
     log_dir.mkdir(parents=True, exist_ok=True)

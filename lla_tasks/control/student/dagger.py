@@ -220,7 +220,9 @@ def _evaluate(policy_state: dict, sim, sim_cfg, refs, tokens: ClipTokens, cfg: S
     if not k:
         return {"eval_success": float("nan"), "eval_mpjpe_mm": float("nan"),
                 "eval_survival": float("nan")}
-    ctrl = StudentController(StudentPolicy(policy_state), tokens.robot[:k], "tokens")
+    ctrl = StudentController(StudentPolicy(policy_state),
+                             {r.clip_id: t for r, t in zip(refs[:k], tokens.robot, strict=False)},
+                             "tokens")
     s = summarize(rollout_clips(sim, sim_cfg, refs[:k], ctrl, cfg.mpjpe_threshold_mm,
                                 batch_size=k, seed=cfg.seed))
     return {"eval_success": float(s["success_rate"]), "eval_mpjpe_mm": float(s["mpjpe_mm"]),

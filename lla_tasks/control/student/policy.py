@@ -13,7 +13,7 @@ the token timing and the teacher's simulator config the student was trained in.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -113,32 +113,44 @@ class StudentController:
 
     Args:
         policy: The student.
-        tokens: Token ids ``(S_c, N)`` per clip, in the environment's clip order.
+        tokens: Token ids ``(S_c, N)`` per clip id. Looked up through the id of the clip each
+            environment tracks (``env.lib.clip_ids``), so any batching or repetition of the
+            clips by ``rollout_clips`` (batches of 16, several episodes per clip) gets each
+            clip's own tokens.
         mode: ``tokens``: only s_t (the first ``prop_dim`` columns of the policy observation)
             and the tokens reach the network — the goal columns are never read;
             ``unmasked``: g_track too.
     """
 
-    def __init__(self, policy: StudentPolicy, tokens: Sequence[np.ndarray],
+    def __init__(self, policy: StudentPolicy, tokens: Mapping[str, np.ndarray],
                  mode: str = "tokens") -> None:
         if mode not in ("tokens", "unmasked"):
             raise ValueError("`mode` must be 'tokens' or 'unmasked'")
         self.policy, self.mode = policy, mode
-        self.tokens = [np.asarray(t, np.int64) for t in tokens]
-        self.lengths = np.array([len(t) for t in self.tokens])
+        self.tokens = {c: np.asarray(t, np.int64) for c, t in tokens.items()}
         self.name = f"student ({'tokens only' if mode == 'tokens' else 'g_track unmasked'})"
 
-    def ids(self, clip: np.ndarray, frame: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Ids ``(N, (1 + lookahead)·N_cb)`` and phase ``(N,)`` of environments at
-        (clip, frame)."""
-        pos, phase = token_at(frame, self.policy.steps_per_token, self.lengths[clip])
+    def ids(self, clip_ids: Sequence[str], frame: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Ids ``(N, (1 + lookahead)·N_cb)`` and phase ``(N,)`` of environments tracking
+        ``clip_ids`` at ``frame``.
+
+        Raises:
+            KeyError: a clip has no tokens.
+        """
+        seqs = []
+        for c in clip_ids:
+            if c not in self.tokens:
+                raise KeyError(f"no tokens for clip {c!r}")
+            seqs.append(self.tokens[c])
+        lengths = np.array([len(t) for t in seqs])
+        pos, phase = token_at(frame, self.policy.steps_per_token, lengths)
         la = self.policy.lookahead
-        return np.concatenate([token_window(self.tokens[c], np.array([p]), la)
-                               for c, p in zip(clip, pos, strict=True)]), phase
+        return np.concatenate([token_window(t, np.array([p]), la)
+                               for t, p in zip(seqs, pos, strict=True)]), phase
 
     def __call__(self, obs: dict[str, np.ndarray], env: Any) -> np.ndarray:
         p = self.policy.prop_dim
-        ids, phase = self.ids(env.clip, env.frame)
+        ids, phase = self.ids([env.lib.clip_ids[c] for c in env.clip], env.frame)
         goal = obs["policy"][:, p:] if self.mode == "unmasked" else None
         return self.policy.act(obs["policy"][:, :p], ids, phase, goal)
 
