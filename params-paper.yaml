@@ -612,6 +612,7 @@ student:
   - val
   - test
   eval_max_clips: 0
+  randomized_episodes: 100
   mpjpe_threshold_mm: 100.0
   log_rollouts: 2
   fall_height_fraction: 0.6

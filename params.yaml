@@ -464,6 +464,7 @@ student:                    # token-driven CVAE student distilled from the teach
     eval_clips: 8
   heldout_splits: [val, test]
   eval_max_clips: 0
+  randomized_episodes: 20  # per held-out clip: teacher vs student with domain randomisation
   mpjpe_threshold_mm: 100.0
   log_rollouts: 2
   fall_height_fraction: 0.6

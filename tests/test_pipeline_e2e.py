@@ -8,6 +8,7 @@ outputs reruns ingest only.
 
 from __future__ import annotations
 
+import json
 import os
 import shutil
 import subprocess
@@ -45,6 +46,7 @@ SMOKE = {
     ("student", "cvae", "decoder_hidden"): [32],
     ("student", "eval_max_clips"): 2,
     ("student", "log_rollouts"): 1,
+    ("student", "randomized_episodes"): 2,
     ("sft", "steps"): 8,
     ("sft", "eval_every"): 4,
     ("sft", "checkpoint_every"): 4,
@@ -129,6 +131,11 @@ def test_dvc_repro_end_to_end(tmp_path) -> None:
     assert "reports/metrics.json" in metrics and "rows.ground_truth.fid.mean" in metrics, metrics
     results = (repo / "reports" / "results.md").read_text()
     assert "## Table 1" in results and "Physical reference (ground truth)" in results
+    student = json.loads((repo / "reports" / "student.json").read_text())
+    n_eval = len(student["clips"]["eval"])
+    assert student["randomized"]["episodes_per_clip"] == 2 and n_eval >= 1
+    assert all(r["episodes"] == 2 * n_eval for r in student["randomized"]["table"].values())
+    assert "## Randomised: 2 episodes per clip" in (repo / "reports" / "student.md").read_text()
 
     second = _run(["dvc", "repro"], repo)
     assert "Running stage" not in second, second

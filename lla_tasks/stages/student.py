@@ -227,6 +227,36 @@ def evaluate(cfg: StudentConfig, teacher_path: Path, policy_path: Path, tok: Any
     return rows
 
 
+def evaluate_randomized(cfg: StudentConfig, teacher_path: Path, policy_path: Path,
+                        clip_ids: list[str]) -> dict | None:
+    """Teacher, student tokens-only and unmasked on ``clip_ids``, ``randomized_episodes``
+    randomised episodes each (same seeds for all three); ``None`` when turned off."""
+    from lla_tasks.control.student.policy import StudentController, load_student
+    from lla_tasks.sim.model import build_sim_model
+    from lla_tasks.sim.reference import load_reference
+    from lla_tasks.sim.rollout import PolicyController, rollout_clips
+    from lla_tasks.sim.teacher import load_policy
+
+    n = cfg.randomized_episodes
+    if n == 0 or not clip_ids:
+        return None
+    teacher, policy = load_policy(teacher_path), load_student(policy_path)
+    sim_cfg = teacher.sim_config
+    sim = build_sim_model(sim_cfg)
+    qdir = Path(cfg.retarget_dir) / cfg.robot / "qpos"
+    refs = [load_reference(sim, qdir / f"{c}.npy", c) for c in clip_ids]
+    by_clip = dict(zip(clip_ids, _tokens(cfg, clip_ids).robot, strict=True))
+    rows = {}
+    for key, ctrl in (("teacher", PolicyController(teacher)),
+                      ("student_tokens", StudentController(policy, by_clip, "tokens")),
+                      ("student_unmasked", StudentController(policy, by_clip, "unmasked"))):
+        name = "teacher (dense reference)" if key == "teacher" else ctrl.name
+        row = _row(name, rollout_clips(sim, sim_cfg, refs, ctrl, cfg.mpjpe_threshold_mm,
+                                       episodes=n, randomize=True, seed=cfg.seed))
+        rows[key] = {k: v for k, v in row.items() if k != "per_clip"}  # several per clip
+    return {"episodes_per_clip": n, "table": rows, "acceptance": _ratios(rows)}
+
+
 def _ratios(rows: dict) -> dict:
     t, s = rows["teacher"], rows["student_tokens"]
     sr = s["success_rate"] / t["success_rate"] if t["success_rate"] > 0 else None
@@ -257,6 +287,18 @@ def _markdown(report: dict) -> str:
               f"({a['criterion']}: "
               f"{'met' if a['accepted'] else 'not met'}).", "",
               "Curves: `student_curves.csv`, `student_curves.png`.", ""]
+    rnd = report.get("randomized")
+    if rnd:
+        lines += [f"## Randomised: {rnd['episodes_per_clip']} episodes per clip", "",
+                  "Domain randomisation and reset noise of the teacher's sim config, the same "
+                  "seeds for every controller.", "",
+                  "| controller | success rate | MPJPE (mm) | survival |", "|---|---|---|---|"]
+        for r in rnd["table"].values():
+            lines.append(f"| {r['controller']} | {fmt(r['success_rate'], '.3f')} | "
+                         f"{fmt(r['mpjpe_mm'], '.1f')} | {fmt(r['survival'], '.3f')} |")
+        a = rnd["acceptance"]
+        lines += ["", f"Success ratio {fmt(a['success_ratio'])}, MPJPE ratio "
+                  f"{fmt(a['mpjpe_ratio'])} ({'met' if a['accepted'] else 'not met'}).", ""]
     return "\n".join(lines)
 
 
@@ -318,11 +360,12 @@ def run(cfg: StudentConfig) -> dict:
                             extra_meta={"tokenizer": str(cfg.tokenizer_model_dir)})
     table = evaluate(cfg, teacher_path, out_dir / "policy.pt", tok, clips["eval"],
                      out_dir / "rollouts")
+    randomized = evaluate_randomized(cfg, teacher_path, out_dir / "policy.pt", clips["eval"])
     shutil.copyfile(out_dir / "curves.csv", reports / "student_curves.csv")
     _plot_curves(reports / "student_curves.csv", reports / "student_curves.png")
     report = {"robot": cfg.robot, "seed": cfg.seed, "threshold_mm": cfg.mpjpe_threshold_mm,
               "clips": {**clips, "train_count": len(clips["train"])}, "training": summary,
-              "table": table, "acceptance": _ratios(table),
+              "table": table, "acceptance": _ratios(table), "randomized": randomized,
               "seconds": round(time.perf_counter() - t0, 1)}
     report = json_safe(report)
     atomic_write_json(reports / "student.json", report)

@@ -193,6 +193,11 @@ class StudentConfig:
     """Ingest splits held out of training and evaluated (the training clips when none)."""
     eval_max_clips: int = 0
     """Cap on the evaluated held-out clips (0: all)."""
+    randomized_episodes: int = 20
+    """Episodes per evaluated clip of a second, randomised comparison of the teacher and the
+    student (domain randomisation and reset noise of the teacher's sim config, the same seeds
+    for every controller): the frame-0 table is one deterministic episode per clip, which
+    on a small held-out set says little. 0 turns it off."""
     mpjpe_threshold_mm: float = 100.0
     """Success needs root-relative MPJPE below this (the filter's threshold)."""
     log_rollouts: int = 2
@@ -217,8 +222,10 @@ class StudentConfig:
             raise ValueError(f"`robot` must be one of {list(ROBOTS)}, got {self.robot!r}")
         if self.mpjpe_threshold_mm <= 0:
             raise ValueError("`mpjpe_threshold_mm` must be > 0")
-        if self.eval_max_clips < 0 or self.log_rollouts < 0 or self.torch_threads < 1:
-            raise ValueError("`eval_max_clips`, `log_rollouts` must be >= 0, `torch_threads` >= 1")
+        if (self.eval_max_clips < 0 or self.log_rollouts < 0 or self.randomized_episodes < 0
+                or self.torch_threads < 1):
+            raise ValueError("`eval_max_clips`, `log_rollouts`, `randomized_episodes` must be "
+                             ">= 0, `torch_threads` >= 1")
         if not 0 < self.fall_height_fraction < 1:
             raise ValueError("`fall_height_fraction` must be in the range (0, 1)")
         if not 0 < self.fall_tilt_deg < 180:
