@@ -200,13 +200,31 @@ def _runtime(sim, policy, refs, tokens, cfg: StudentConfig, log_dir: Path) -> di
     return _row("student, run-time path (no reference in the env)", out)
 
 
+def _tracking_rows(sim, sim_cfg, teacher, policy, refs, by_clip: dict, cfg: StudentConfig,
+                   episodes: int = 1, randomize: bool = False) -> dict:
+    """Teacher on the dense reference, student tokens-only and unmasked in ``TrackingEnv``:
+    the same clips, episodes and seeds for all three."""
+    from lla_tasks.control.student.policy import StudentController
+    from lla_tasks.sim.rollout import PolicyController, rollout_clips
+
+    def roll(ctrl):
+        return rollout_clips(sim, sim_cfg, refs, ctrl, cfg.mpjpe_threshold_mm,
+                             episodes=episodes, randomize=randomize, seed=cfg.seed)
+
+    rows = {"teacher": _row("teacher (dense reference)", roll(PolicyController(teacher)))}
+    for key, mode in (("student_tokens", "tokens"), ("student_unmasked", "unmasked")):
+        ctrl = StudentController(policy, by_clip, mode)
+        rows[key] = _row(ctrl.name, roll(ctrl))
+    return rows
+
+
 def evaluate(cfg: StudentConfig, teacher_path: Path, policy_path: Path, tok: Any,
-             clip_ids: list[str], log_dir: Path) -> dict:
-    """The comparison table on ``clip_ids`` (see the module docstring)."""
-    from lla_tasks.control.student.policy import StudentController, load_student
+             clip_ids: list[str], log_dir: Path) -> tuple[dict, dict | None]:
+    """The comparison table on ``clip_ids`` (see the module docstring), and the randomised
+    comparison (``randomized_episodes`` per clip; ``None`` when 0)."""
+    from lla_tasks.control.student.policy import load_student
     from lla_tasks.sim.model import build_sim_model
     from lla_tasks.sim.reference import load_reference
-    from lla_tasks.sim.rollout import PolicyController, rollout_clips
     from lla_tasks.sim.teacher import load_policy
 
     teacher, policy = load_policy(teacher_path), load_student(policy_path)
@@ -215,46 +233,18 @@ def evaluate(cfg: StudentConfig, teacher_path: Path, policy_path: Path, tok: Any
     qdir = Path(cfg.retarget_dir) / cfg.robot / "qpos"
     refs = [load_reference(sim, qdir / f"{c}.npy", c) for c in clip_ids]
     tokens = _tokens(cfg, clip_ids)
-    thr, seed = cfg.mpjpe_threshold_mm, cfg.seed
-    rows = {"teacher": _row("teacher (dense reference)", rollout_clips(
-        sim, sim_cfg, refs, PolicyController(teacher), thr, seed=seed))}
-    for key, mode in (("student_tokens", "tokens"), ("student_unmasked", "unmasked")):
-        ctrl = StudentController(policy, dict(zip(clip_ids, tokens.robot, strict=True)), mode)
-        rows[key] = _row(ctrl.name, rollout_clips(sim, sim_cfg, refs, ctrl, thr, seed=seed))
+    by_clip = dict(zip(clip_ids, tokens.robot, strict=True))
+    rows = _tracking_rows(sim, sim_cfg, teacher, policy, refs, by_clip, cfg)
     rows["decode_track"] = _decode_track(sim, sim_cfg, teacher, tok, refs, tokens, cfg)
     log_dir.mkdir(parents=True, exist_ok=True)
     rows["student_runtime"] = _runtime(sim, policy, refs, tokens, cfg, log_dir)
-    return rows
-
-
-def evaluate_randomized(cfg: StudentConfig, teacher_path: Path, policy_path: Path,
-                        clip_ids: list[str]) -> dict | None:
-    """Teacher, student tokens-only and unmasked on ``clip_ids``, ``randomized_episodes``
-    randomised episodes each (same seeds for all three); ``None`` when turned off."""
-    from lla_tasks.control.student.policy import StudentController, load_student
-    from lla_tasks.sim.model import build_sim_model
-    from lla_tasks.sim.reference import load_reference
-    from lla_tasks.sim.rollout import PolicyController, rollout_clips
-    from lla_tasks.sim.teacher import load_policy
-
     n = cfg.randomized_episodes
-    if n == 0 or not clip_ids:
-        return None
-    teacher, policy = load_policy(teacher_path), load_student(policy_path)
-    sim_cfg = teacher.sim_config
-    sim = build_sim_model(sim_cfg)
-    qdir = Path(cfg.retarget_dir) / cfg.robot / "qpos"
-    refs = [load_reference(sim, qdir / f"{c}.npy", c) for c in clip_ids]
-    by_clip = dict(zip(clip_ids, _tokens(cfg, clip_ids).robot, strict=True))
-    rows = {}
-    for key, ctrl in (("teacher", PolicyController(teacher)),
-                      ("student_tokens", StudentController(policy, by_clip, "tokens")),
-                      ("student_unmasked", StudentController(policy, by_clip, "unmasked"))):
-        name = "teacher (dense reference)" if key == "teacher" else ctrl.name
-        row = _row(name, rollout_clips(sim, sim_cfg, refs, ctrl, cfg.mpjpe_threshold_mm,
-                                       episodes=n, randomize=True, seed=cfg.seed))
-        rows[key] = {k: v for k, v in row.items() if k != "per_clip"}  # several per clip
-    return {"episodes_per_clip": n, "table": rows, "acceptance": _ratios(rows)}
+    if n == 0:
+        return rows, None
+    rnd = _tracking_rows(sim, sim_cfg, teacher, policy, refs, by_clip, cfg, n, randomize=True)
+    rnd = {k: {f: v for f, v in r.items() if f != "per_clip"}  # several episodes per clip
+           for k, r in rnd.items()}
+    return rows, {"episodes_per_clip": n, "table": rnd, "acceptance": _ratios(rnd)}
 
 
 def _ratios(rows: dict) -> dict:
@@ -358,9 +348,8 @@ def run(cfg: StudentConfig) -> dict:
     summary = train_student(cfg, teacher_path, train, _tokens(cfg, clips["train"]),
                             _codebooks(tok), tok.cfg.downsample / FPS, out_dir,
                             extra_meta={"tokenizer": str(cfg.tokenizer_model_dir)})
-    table = evaluate(cfg, teacher_path, out_dir / "policy.pt", tok, clips["eval"],
-                     out_dir / "rollouts")
-    randomized = evaluate_randomized(cfg, teacher_path, out_dir / "policy.pt", clips["eval"])
+    table, randomized = evaluate(cfg, teacher_path, out_dir / "policy.pt", tok, clips["eval"],
+                                 out_dir / "rollouts")
     shutil.copyfile(out_dir / "curves.csv", reports / "student_curves.csv")
     _plot_curves(reports / "student_curves.csv", reports / "student_curves.png")
     report = {"robot": cfg.robot, "seed": cfg.seed, "threshold_mm": cfg.mpjpe_threshold_mm,
