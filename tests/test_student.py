@@ -276,6 +276,12 @@ def clip_tokens(clips):
 
 
 @pytest.fixture(scope="module")
+def robot_tokens_by_clip(clips, clip_tokens):
+    """``clip_tokens.robot`` keyed by clip id, as ``StudentController`` takes them."""
+    return {c: t for (c, _), t in zip(clips, clip_tokens.robot, strict=True)}
+
+
+@pytest.fixture(scope="module")
 def teacher_path(tmp_path_factory, clips):
     from lla_tasks.sim.teacher import train_teacher
 
@@ -327,7 +333,7 @@ def test_dagger_resume_continues_exactly_where_it_was_killed(tmp_path, teacher_p
 
 
 def test_controller_tokens_mode_ignores_a_poisoned_reference(sim, student_dir, clips,
-                                                              clip_tokens) -> None:
+                                                              robot_tokens_by_clip) -> None:
     """In TrackingEnv, tokens-only actions are identical when every goal column is NaN."""
     from lla_tasks.sim.env import TrackingEnv
     from lla_tasks.sim.reference import ReferenceMotion
@@ -339,7 +345,7 @@ def test_controller_tokens_mode_ignores_a_poisoned_reference(sim, student_dir, c
     obs = env.observations()
     poisoned = {"policy": obs["policy"].copy()}
     poisoned["policy"][:, policy.prop_dim:] = np.nan
-    by_clip = {c: t for (c, _), t in zip(clips, clip_tokens.robot, strict=True)}
+    by_clip = robot_tokens_by_clip
     ctrl = StudentController(policy, by_clip, "tokens")
     a, b = ctrl(obs, env), ctrl(poisoned, env)
     assert np.all(np.isfinite(b))
@@ -381,7 +387,7 @@ def test_runtime_executes_tokens_without_any_reference(sim, student_dir, monkeyp
 
 
 def test_controller_gets_each_clips_own_tokens_in_any_batching(sim, student_dir, clips,
-                                                                 clip_tokens) -> None:
+                                                                 robot_tokens_by_clip) -> None:
     """``rollout_clips`` in batches of one clip, two episodes each, reorders environments;
     every step's ids are still the tokens of the clip that environment tracks."""
     from lla_tasks.sim.reference import ReferenceMotion
@@ -389,7 +395,7 @@ def test_controller_gets_each_clips_own_tokens_in_any_batching(sim, student_dir,
 
     policy = load_student(student_dir / "unitree_g1" / "policy.pt")
     refs = [ReferenceMotion.from_qpos(sim, q, 50.0, c) for c, q in clips]
-    by_clip = {c: t for (c, _), t in zip(clips, clip_tokens.robot, strict=True)}
+    by_clip = robot_tokens_by_clip
     ctrl = StudentController(policy, by_clip, "tokens")
     seen: list[tuple[str, np.ndarray, np.ndarray]] = []
     ids = ctrl.ids

@@ -45,8 +45,7 @@ from lla_tasks.control.student.policy import (
     StudentPolicy,
     save_policy,
     steps_per_token,
-    token_at,
-    token_window,
+    window_ids,
 )
 from lla_tasks.io.atomic import atomic_path
 
@@ -76,15 +75,11 @@ class ClipTokens:
 
     def lookup(self, clip: np.ndarray, frame: np.ndarray, spt: int, lookahead: int = 0
                ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Robot ids, human ids ``(B, (1 + lookahead)·N)`` (:func:`~.policy.token_window`)
+        """Robot ids, human ids ``(B, (1 + lookahead)·N)`` (:func:`~.policy.window_ids`)
         and phase ``(B,)`` at environment (clip, frame)."""
-        out = []
-        for side in (self.robot, self.human):
-            lengths = np.array([len(side[c]) for c in clip])
-            pos, phase = token_at(frame, spt, lengths)
-            out.append(np.concatenate([token_window(side[c], np.array([p]), lookahead)
-                                       for c, p in zip(clip, pos, strict=True)]))
-        return out[0], out[1], phase
+        robot, phase = window_ids([self.robot[c] for c in clip], frame, spt, lookahead)
+        human, _ = window_ids([self.human[c] for c in clip], frame, spt, lookahead)
+        return robot, human, phase
 
 
 @dataclass
@@ -220,9 +215,8 @@ def _evaluate(policy_state: dict, sim, sim_cfg, refs, tokens: ClipTokens, cfg: S
     if not k:
         return {"eval_success": float("nan"), "eval_mpjpe_mm": float("nan"),
                 "eval_survival": float("nan")}
-    ctrl = StudentController(StudentPolicy(policy_state),
-                             {r.clip_id: t for r, t in zip(refs[:k], tokens.robot, strict=False)},
-                             "tokens")
+    by_clip = {r.clip_id: t for r, t in zip(refs[:k], tokens.robot[:k], strict=True)}
+    ctrl = StudentController(StudentPolicy(policy_state), by_clip, "tokens")
     s = summarize(rollout_clips(sim, sim_cfg, refs[:k], ctrl, cfg.mpjpe_threshold_mm,
                                 batch_size=k, seed=cfg.seed))
     return {"eval_success": float(s["success_rate"]), "eval_mpjpe_mm": float(s["mpjpe_mm"]),

@@ -26,8 +26,8 @@ from lla_tasks.control.student.model import StudentCVAE
 from lla_tasks.io.atomic import atomic_path
 from lla_tasks.sim.config import SimConfig
 
-__all__ = ["steps_per_token", "token_at", "token_window", "StudentPolicy", "StudentController",
-           "save_policy", "load_student", "POLICY_FILE"]
+__all__ = ["steps_per_token", "token_at", "token_window", "window_ids", "StudentPolicy",
+           "StudentController", "save_policy", "load_student", "POLICY_FILE"]
 
 POLICY_FILE = "policy.pt"
 
@@ -67,6 +67,16 @@ def token_window(seq: np.ndarray, pos: np.ndarray, lookahead: int) -> np.ndarray
     seq = np.asarray(seq)
     idx = np.minimum(np.asarray(pos, np.int64)[:, None] + np.arange(lookahead + 1), len(seq) - 1)
     return seq[idx].reshape(len(idx), -1)
+
+
+def window_ids(seqs: Sequence[np.ndarray], frame: np.ndarray, spt: int, lookahead: int
+               ) -> tuple[np.ndarray, np.ndarray]:
+    """Ids ``(B, (1 + lookahead)·N)`` and phase ``(B,)`` of B environments, environment b at
+    control step ``frame[b]`` of its own sequence ``seqs[b]`` ``(S_b, N)``
+    (:func:`token_at`, then :func:`token_window`)."""
+    pos, phase = token_at(frame, spt, np.array([len(t) for t in seqs]))
+    return np.concatenate([token_window(t, np.array([p]), lookahead)
+                           for t, p in zip(seqs, pos, strict=True)]), phase
 
 
 class StudentPolicy:
@@ -142,11 +152,7 @@ class StudentController:
             if c not in self.tokens:
                 raise KeyError(f"no tokens for clip {c!r}")
             seqs.append(self.tokens[c])
-        lengths = np.array([len(t) for t in seqs])
-        pos, phase = token_at(frame, self.policy.steps_per_token, lengths)
-        la = self.policy.lookahead
-        return np.concatenate([token_window(t, np.array([p]), la)
-                               for t, p in zip(seqs, pos, strict=True)]), phase
+        return window_ids(seqs, frame, self.policy.steps_per_token, self.policy.lookahead)
 
     def __call__(self, obs: dict[str, np.ndarray], env: Any) -> np.ndarray:
         p = self.policy.prop_dim
