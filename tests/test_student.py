@@ -519,3 +519,46 @@ def test_select_clips_trains_on_the_chosen_set_and_evaluates_executable_heldout(
                                        "train_clips": train_clips})
     sel = select_clips(cfg)
     assert sel["train"] == want_train and sel["eval"] == ["e"] and sel["heldout"]
+
+
+def _wrist_heights(sim, qpos: np.ndarray) -> np.ndarray:
+    """``(T, 2)`` world heights of the two wrist bodies, straight from MuJoCo's kinematics."""
+    import mujoco
+
+    m, d = sim.model, mujoco.MjData(sim.model)
+    ids = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, n)
+           for n in ("left_wrist_yaw_link", "right_wrist_yaw_link")]
+    out = []
+    for q in qpos:
+        d.qpos[:] = q
+        mujoco.mj_kinematics(m, d)
+        out.append(d.xpos[ids, 2].copy())
+    return np.asarray(out)
+
+
+def test_end_effector_height_error_catches_standing_through_a_wave(sim) -> None:
+    from lla_tasks.control.student.runtime import end_effector_height_error_m
+    from lla_tasks.sim.reference import arm_wave_qpos, forward_kinematics, standing_qpos
+
+    stand, wave = standing_qpos(sim, 2.0), arm_wave_qpos(sim, 2.0, amplitude=1.2)
+    stood, _ = forward_kinematics(sim, stand, sim.tracked_bodies)  # (T, K, 3)
+    assert end_effector_height_error_m(sim, stood, stand) == pytest.approx(0.0, abs=1e-9)
+    lifted = stand.copy()
+    lifted[:, 2] += 0.07  # the whole robot 7 cm higher: every end effector off by 7 cm
+    assert end_effector_height_error_m(sim, stood, lifted) == pytest.approx(0.07, abs=1e-9)
+    # Standing while the clip waves: the error is the largest wrist height gap.
+    expected = np.max(np.abs(_wrist_heights(sim, stand) - _wrist_heights(sim, wave)))
+    assert expected > 0.25
+    assert end_effector_height_error_m(sim, stood, wave) == pytest.approx(expected, abs=1e-9)
+    assert math.isnan(end_effector_height_error_m(sim, stood[:0], wave))
+
+
+def test_scored_reason_checks_end_effectors_before_the_mean_error() -> None:
+    from lla_tasks.stages.student import _scored_reason
+
+    cfg = StudentConfig(mpjpe_threshold_mm=100.0, end_effector_height_m=0.25)
+    assert _scored_reason(46.0, 0.54, cfg) == "end_effector_height"
+    assert _scored_reason(120.0, 0.10, cfg) == "mpjpe"
+    assert _scored_reason(46.0, 0.10, cfg) == "ok"
+    with pytest.raises(ValueError, match="end_effector_height_m"):
+        StudentConfig(end_effector_height_m=0.0)

@@ -149,9 +149,21 @@ def _row(name: str, results: list, extra: dict | None = None) -> dict:
             **(extra or {})}
 
 
+def _scored_reason(mpjpe_mm: float, ee_height_m: float, cfg: StudentConfig) -> str:
+    """Verdict of a rollout that stayed up, scored after the fact against the clip:
+    ``end_effector_height`` (an ankle or wrist strayed more than ``end_effector_height_m``
+    in height at some step), ``mpjpe`` (mean error over the threshold) or ``ok``."""
+    if ee_height_m > cfg.end_effector_height_m:
+        return "end_effector_height"
+    return "mpjpe" if mpjpe_mm > cfg.mpjpe_threshold_mm else "ok"
+
+
 def _decode_track(sim, sim_cfg, teacher, tok, refs, tokens, cfg: StudentConfig) -> dict:
     """Tokens → decoded robot reference (aligned to the clip start) → teacher; MPJPE vs clip."""
-    from lla_tasks.control.student.runtime import root_relative_mpjpe_mm
+    from lla_tasks.control.student.runtime import (
+        end_effector_height_error_m,
+        root_relative_mpjpe_mm,
+    )
     from lla_tasks.sim.reference import ReferenceMotion, resample_qpos
     from lla_tasks.sim.rollout import PolicyController, RolloutResult, rollout_clips
     from lla_tasks.tokenizer.decode import tokens_to_robot
@@ -168,8 +180,8 @@ def _decode_track(sim, sim_cfg, teacher, tok, refs, tokens, cfg: StudentConfig) 
     for r, ref in zip(res, refs, strict=True):
         tracked = r.record.body_pos[:, sim.tracked_bodies - 1]  # record excludes the world
         err = root_relative_mpjpe_mm(sim, tracked[1:], ref.qpos[1:])
-        reason = r.reason if r.reason != "ok" else ("mpjpe" if err > cfg.mpjpe_threshold_mm
-                                                    else "ok")
+        ee = end_effector_height_error_m(sim, tracked[1:], ref.qpos[1:])
+        reason = r.reason if r.reason != "ok" else _scored_reason(err, ee, cfg)
         out.append(RolloutResult(r.clip_id, reason == "ok", reason, r.reasons, ref.num_frames,
                                  r.steps, err, float("nan"), "decode_track"))
     return _row("decode-then-track (tokens -> decoder -> teacher)", out,
@@ -178,7 +190,11 @@ def _decode_track(sim, sim_cfg, teacher, tok, refs, tokens, cfg: StudentConfig) 
 
 def _runtime(sim, policy, refs, tokens, cfg: StudentConfig, log_dir: Path) -> dict:
     """The reference-free run-time path on every evaluated clip (+ MCAP logs)."""
-    from lla_tasks.control.student.runtime import TokenRuntime, root_relative_mpjpe_mm
+    from lla_tasks.control.student.runtime import (
+        TokenRuntime,
+        end_effector_height_error_m,
+        root_relative_mpjpe_mm,
+    )
     from lla_tasks.sim.mcap_log import write_rollout_mcap
     from lla_tasks.sim.rollout import RolloutResult
 
@@ -188,8 +204,8 @@ def _runtime(sim, policy, refs, tokens, cfg: StudentConfig, log_dir: Path) -> di
         roll = rt.run(ids)
         target = align_reference(ref.qpos, roll.qpos[0])
         err = root_relative_mpjpe_mm(sim, roll.tracked_pos[1:], target[1:])
-        reason = roll.reason if roll.fell else ("mpjpe" if err > cfg.mpjpe_threshold_mm
-                                                else "ok")
+        ee = end_effector_height_error_m(sim, roll.tracked_pos[1:], target[1:])
+        reason = roll.reason if roll.fell else _scored_reason(err, ee, cfg)
         out.append(RolloutResult(ref.clip_id, reason == "ok", reason, [roll.reason],
                                  ref.num_frames, roll.steps, err, float("nan"), "runtime"))
         if k < cfg.log_rollouts:

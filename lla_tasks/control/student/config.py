@@ -200,6 +200,11 @@ class StudentConfig:
     on a small held-out set says little. 0 turns it off."""
     mpjpe_threshold_mm: float = 100.0
     """Success needs root-relative MPJPE below this (the filter's threshold)."""
+    end_effector_height_m: float = 0.25
+    """Rows scored after the fact against the clip (the run-time path, decode-then-track)
+    also need every end effector's (ankles, wrists) world height within this of the clip's at
+    every step: TrackingEnv's end-effector termination. MPJPE alone is an average over
+    14 bodies: a robot standing through a one-armed wave scores 46 mm and would pass."""
     log_rollouts: int = 2
     """MCAP logs of this many reference-free token executions (evaluated clips, by id)."""
     fall_height_fraction: float = 0.6
@@ -220,8 +225,8 @@ class StudentConfig:
     def __post_init__(self) -> None:
         if self.robot not in ROBOTS:
             raise ValueError(f"`robot` must be one of {list(ROBOTS)}, got {self.robot!r}")
-        if self.mpjpe_threshold_mm <= 0:
-            raise ValueError("`mpjpe_threshold_mm` must be > 0")
+        if self.mpjpe_threshold_mm <= 0 or self.end_effector_height_m <= 0:
+            raise ValueError("`mpjpe_threshold_mm` and `end_effector_height_m` must be > 0")
         if (self.eval_max_clips < 0 or self.log_rollouts < 0 or self.randomized_episodes < 0
                 or self.torch_threads < 1):
             raise ValueError("`eval_max_clips`, `log_rollouts`, `randomized_episodes` must be "

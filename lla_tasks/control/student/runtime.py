@@ -33,7 +33,7 @@ from lla_tasks.sim.quat import cross
 from lla_tasks.sim.rollout import EpisodeRecord
 from lla_tasks.sim.terminations import projected_gravity_z
 
-__all__ = ["TokenRollout", "TokenRuntime", "root_relative_mpjpe_mm"]
+__all__ = ["TokenRollout", "TokenRuntime", "root_relative_mpjpe_mm", "end_effector_height_error_m"]
 
 
 @dataclass
@@ -182,3 +182,22 @@ def root_relative_mpjpe_mm(sim: SimModel, tracked_pos: np.ndarray, ref_qpos: np.
     own = tracked_pos[:n] - tracked_pos[:n, r:r + 1]
     tgt = ref - ref[:, r:r + 1]
     return float(1000.0 * np.mean(np.linalg.norm(own - tgt, axis=-1)))
+
+
+def end_effector_height_error_m(sim: SimModel, tracked_pos: np.ndarray, ref_qpos: np.ndarray
+                                ) -> float:
+    """Post-hoc largest end-effector height error (m) of an execution against a reference.
+
+    ``max_t max_e |z_e(t) − ẑ_e(t)|`` over the end effectors (``sim.end_effector_index``:
+    ankles and wrists), world z, over the first ``min(S, T)`` states of ``tracked_pos``
+    ``(S, K, 3)`` and ``ref_qpos`` ``(T, nq)`` at the same rate (NaN when either is empty).
+    The quantity of TrackingEnv's end-effector termination, measured after the fact.
+    """
+    from lla_tasks.sim.reference import forward_kinematics
+
+    n = min(len(tracked_pos), len(ref_qpos))
+    if n == 0:
+        return float("nan")
+    ref, _ = forward_kinematics(sim, ref_qpos[:n], sim.tracked_bodies)  # (n, K, 3)
+    ee = sim.end_effector_index
+    return float(np.max(np.abs(tracked_pos[:n, ee, 2] - ref[:, ee, 2])))
