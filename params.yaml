@@ -297,7 +297,7 @@ teacher:
     solver_iterations: 10
     ls_iterations: 20
     self_collisions: false
-    pd: {natural_frequency_hz: 20.0, damping_ratio: 2.0, action_scale_factor: 0.25}
+    pd: {natural_frequency_hz: 40.0, damping_ratio: 2.0, action_scale_factor: 0.25}  # 20 Hz: the G1 tips over standing
     rewards: {anchor_pos_weight: 0.5, anchor_pos_sigma: 0.3, anchor_ori_weight: 0.5, anchor_ori_sigma: 0.4,
       body_pos_weight: 1.0, body_pos_sigma: 0.3, body_ori_weight: 1.0, body_ori_sigma: 0.4, body_lin_vel_weight: 1.0,
       body_lin_vel_sigma: 1.0, body_ang_vel_weight: 1.0, body_ang_vel_sigma: 3.14, joint_pos_weight: 0.5,
@@ -362,7 +362,7 @@ filter:
     solver_iterations: 10
     ls_iterations: 20
     self_collisions: false
-    pd: {natural_frequency_hz: 20.0, damping_ratio: 2.0, action_scale_factor: 0.25}
+    pd: {natural_frequency_hz: 40.0, damping_ratio: 2.0, action_scale_factor: 0.25}  # 20 Hz: the G1 tips over standing
     rewards: {anchor_pos_weight: 0.5, anchor_pos_sigma: 0.3, anchor_ori_weight: 0.5, anchor_ori_sigma: 0.4,
       body_pos_weight: 1.0, body_pos_sigma: 0.3, body_ori_weight: 1.0, body_ori_sigma: 0.4, body_lin_vel_weight: 1.0,
       body_lin_vel_sigma: 1.0, body_ang_vel_weight: 1.0, body_ang_vel_sigma: 3.14, joint_pos_weight: 0.5,

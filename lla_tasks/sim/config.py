@@ -110,12 +110,17 @@ def _check_range(name: str, lo_hi: tuple[float, float]) -> None:
 class PDConfig:
     """The PD recipe: gains from a natural frequency and damping ratio per joint armature."""
 
-    natural_frequency_hz: float = 20.0
-    """Closed-loop natural frequency f (Hz); ω = 2πf, ``Kp = J ω²``. BeyondMimic uses 10 Hz
-    with 4096 GPU environments; 20 Hz (4× the stiffness, still torque-limited by each motor's
-    effort limit) was measured to learn faster on the CPU budget: open-loop replay of DeepMimic
-    punch survives 35 instead of 30 steps and PPO's first-iteration failure rate is 0.28
-    instead of 0.55 (with the action scale, hence the exploration noise in radians, 4× smaller)."""
+    natural_frequency_hz: float = 40.0
+    """Closed-loop natural frequency f (Hz); ω = 2πf, ``Kp = J ω²``, still torque-limited by
+    each motor's effort limit. BeyondMimic uses 10 Hz with 4096 GPU environments, where PPO
+    learns the balance. On the CPU budget it does not: at 20 Hz the G1 standing through a
+    one-armed wave under open-loop replay tips backwards (CoM 0.34 m behind the feet after
+    2 s): two ankle-pitch servos of 114 N·m/rad, in series with knees and hips, are softer
+    than gravity's m·g·h ≈ 210 N·m/rad, and 150 PPO iterations did not learn to catch it
+    (teacher and replay both complete 4 of the 96 default clips). 40 Hz (4× the stiffness,
+    ankles 456 N·m/rad) stands passively: 26 of 96 for the teacher, 28 for replay, same
+    training budget. 20 Hz was chosen earlier because DeepMimic punch's first PPO iteration
+    failed less often than at 10 Hz."""
     damping_ratio: float = 2.0
     """Damping ratio ζ; ``Kd = 2 ζ J ω`` (over-damped, as BeyondMimic)."""
     action_scale_factor: float = 0.25
