@@ -123,3 +123,23 @@ def test_worker_processes_reproduce_in_process_run(sim) -> None:
             env.close()
     np.testing.assert_array_equal(runs[0][0], runs[1][0])
     np.testing.assert_array_equal(runs[0][1], runs[1][1])
+
+
+@pytest.mark.parametrize("frequency_hz, stands", [(10.0, False), (20.0, False), (None, True)])
+def test_default_pd_stiffness_holds_the_standing_pose_open_loop(menagerie_root, frequency_hz,
+                                                                stands) -> None:
+    """Open-loop PD replay of a 4 s standing clip: the default natural frequency (40 Hz) keeps
+    the G1 up with the pelvis within 5 cm of where it started; BeyondMimic's 10 Hz and the
+    former 20 Hz tip it over (ankle servos softer than gravity's m·g·h) within the clip."""
+    from lla_tasks.sim.rollout import PDReplay, rollout_clips
+
+    pd = PDConfig() if frequency_hz is None else PDConfig(natural_frequency_hz=frequency_hz)
+    cfg = dataclasses.replace(NO_DR, pd=pd)
+    model = build_sim_model(cfg)
+    ref = ReferenceMotion.from_qpos(model, standing_qpos(model, 4.0), 50.0, "stand")
+    res = rollout_clips(model, cfg, [ref], PDReplay(), 100.0, record=["stand"])[0]
+    drift = np.linalg.norm(res.record.qpos[-1, :2] - res.record.qpos[0, :2])
+    if stands:
+        assert res.success and res.steps == ref.num_frames - 1 and drift < 0.05
+    else:
+        assert not res.success and res.steps < ref.num_frames - 1
