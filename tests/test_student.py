@@ -537,20 +537,25 @@ def _wrist_heights(sim, qpos: np.ndarray) -> np.ndarray:
 
 
 def test_end_effector_height_error_catches_standing_through_a_wave(sim) -> None:
-    from lla_tasks.control.student.runtime import end_effector_height_error_m
+    from lla_tasks.control.student.runtime import tracking_errors
     from lla_tasks.sim.reference import arm_wave_qpos, forward_kinematics, standing_qpos
+
+    def height_error(tracked, ref_qpos):
+        return tracking_errors(sim, tracked, ref_qpos)[1]
 
     stand, wave = standing_qpos(sim, 2.0), arm_wave_qpos(sim, 2.0, amplitude=1.2)
     stood, _ = forward_kinematics(sim, stand, sim.tracked_bodies)  # (T, K, 3)
-    assert end_effector_height_error_m(sim, stood, stand) == pytest.approx(0.0, abs=1e-9)
+    assert height_error(stood, stand) == pytest.approx(0.0, abs=1e-9)
     lifted = stand.copy()
     lifted[:, 2] += 0.07  # the whole robot 7 cm higher: every end effector off by 7 cm
-    assert end_effector_height_error_m(sim, stood, lifted) == pytest.approx(0.07, abs=1e-9)
+    assert height_error(stood, lifted) == pytest.approx(0.07, abs=1e-9)
     # Standing while the clip waves: the error is the largest wrist height gap.
     expected = np.max(np.abs(_wrist_heights(sim, stand) - _wrist_heights(sim, wave)))
     assert expected > 0.25
-    assert end_effector_height_error_m(sim, stood, wave) == pytest.approx(expected, abs=1e-9)
-    assert math.isnan(end_effector_height_error_m(sim, stood[:0], wave))
+    assert height_error(stood, wave) == pytest.approx(expected, abs=1e-9)
+    assert math.isnan(height_error(stood[:0], wave))
+    # The MPJPE from the same pass is root-relative: a rigid 7 cm lift costs nothing.
+    assert tracking_errors(sim, stood, lifted)[0] == pytest.approx(0.0, abs=1e-6)
 
 
 def test_scored_reason_checks_end_effectors_before_the_mean_error() -> None:

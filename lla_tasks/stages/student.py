@@ -160,10 +160,7 @@ def _scored_reason(mpjpe_mm: float, ee_height_m: float, cfg: StudentConfig) -> s
 
 def _decode_track(sim, sim_cfg, teacher, tok, refs, tokens, cfg: StudentConfig) -> dict:
     """Tokens → decoded robot reference (aligned to the clip start) → teacher; MPJPE vs clip."""
-    from lla_tasks.control.student.runtime import (
-        end_effector_height_error_m,
-        root_relative_mpjpe_mm,
-    )
+    from lla_tasks.control.student.runtime import tracking_errors
     from lla_tasks.sim.reference import ReferenceMotion, resample_qpos
     from lla_tasks.sim.rollout import PolicyController, RolloutResult, rollout_clips
     from lla_tasks.tokenizer.decode import tokens_to_robot
@@ -179,8 +176,7 @@ def _decode_track(sim, sim_cfg, teacher, tok, refs, tokens, cfg: StudentConfig) 
     out = []
     for r, ref in zip(res, refs, strict=True):
         tracked = r.record.body_pos[:, sim.tracked_bodies - 1]  # record excludes the world
-        err = root_relative_mpjpe_mm(sim, tracked[1:], ref.qpos[1:])
-        ee = end_effector_height_error_m(sim, tracked[1:], ref.qpos[1:])
+        err, ee = tracking_errors(sim, tracked[1:], ref.qpos[1:])
         reason = r.reason if r.reason != "ok" else _scored_reason(err, ee, cfg)
         out.append(RolloutResult(r.clip_id, reason == "ok", reason, r.reasons, ref.num_frames,
                                  r.steps, err, float("nan"), "decode_track"))
@@ -190,11 +186,7 @@ def _decode_track(sim, sim_cfg, teacher, tok, refs, tokens, cfg: StudentConfig) 
 
 def _runtime(sim, policy, refs, tokens, cfg: StudentConfig, log_dir: Path) -> dict:
     """The reference-free run-time path on every evaluated clip (+ MCAP logs)."""
-    from lla_tasks.control.student.runtime import (
-        TokenRuntime,
-        end_effector_height_error_m,
-        root_relative_mpjpe_mm,
-    )
+    from lla_tasks.control.student.runtime import TokenRuntime, tracking_errors
     from lla_tasks.sim.mcap_log import write_rollout_mcap
     from lla_tasks.sim.rollout import RolloutResult
 
@@ -203,8 +195,7 @@ def _runtime(sim, policy, refs, tokens, cfg: StudentConfig, log_dir: Path) -> di
     for k, (ref, ids) in enumerate(zip(refs, tokens.robot, strict=True)):
         roll = rt.run(ids)
         target = align_reference(ref.qpos, roll.qpos[0])
-        err = root_relative_mpjpe_mm(sim, roll.tracked_pos[1:], target[1:])
-        ee = end_effector_height_error_m(sim, roll.tracked_pos[1:], target[1:])
+        err, ee = tracking_errors(sim, roll.tracked_pos[1:], target[1:])
         reason = roll.reason if roll.fell else _scored_reason(err, ee, cfg)
         out.append(RolloutResult(ref.clip_id, reason == "ok", reason, [roll.reason],
                                  ref.num_frames, roll.steps, err, float("nan"), "runtime"))

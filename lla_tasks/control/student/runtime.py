@@ -33,7 +33,7 @@ from lla_tasks.sim.quat import cross
 from lla_tasks.sim.rollout import EpisodeRecord
 from lla_tasks.sim.terminations import projected_gravity_z
 
-__all__ = ["TokenRollout", "TokenRuntime", "root_relative_mpjpe_mm", "end_effector_height_error_m"]
+__all__ = ["TokenRollout", "TokenRuntime", "root_relative_mpjpe_mm", "tracking_errors"]
 
 
 @dataclass
@@ -164,40 +164,33 @@ class TokenRuntime:
         rec["tracked"].append(d.xpos[sim.tracked_bodies].copy())
 
 
-def root_relative_mpjpe_mm(sim: SimModel, tracked_pos: np.ndarray, ref_qpos: np.ndarray
-                           ) -> float:
-    """Post-hoc root-relative MPJPE (mm) of an execution against a reference qpos.
+def tracking_errors(sim: SimModel, tracked_pos: np.ndarray, ref_qpos: np.ndarray
+                    ) -> tuple[float, float]:
+    """Post-hoc errors of an execution against a reference qpos, from one forward-kinematics
+    pass over the reference (evaluation only: the execution itself never saw it).
 
     ``tracked_pos`` ``(S, K, 3)`` from :class:`TokenRollout`; ``ref_qpos`` ``(T, nq)`` at the
-    same rate; compared over the first ``min(S, T)`` states (evaluation only: the execution
-    itself never saw the reference).
+    same rate; compared over the first ``min(S, T)`` states.
+
+    Returns:
+        Root-relative MPJPE (mm) over the tracked bodies, and the largest end-effector height
+        error ``max_t max_e |z_e(t) − ẑ_e(t)|`` (m, world z, ``sim.end_effector_index``:
+        ankles and wrists; the quantity of TrackingEnv's end-effector termination). NaN, NaN
+        when either input is empty.
     """
     from lla_tasks.sim.reference import forward_kinematics
 
     n = min(len(tracked_pos), len(ref_qpos))
     if n == 0:
-        return float("nan")
+        return float("nan"), float("nan")
     ref, _ = forward_kinematics(sim, ref_qpos[:n], sim.tracked_bodies)  # (n, K, 3)
-    r = sim.root_index
-    own = tracked_pos[:n] - tracked_pos[:n, r:r + 1]
-    tgt = ref - ref[:, r:r + 1]
-    return float(1000.0 * np.mean(np.linalg.norm(own - tgt, axis=-1)))
+    own, r, ee = tracked_pos[:n], sim.root_index, sim.end_effector_index
+    rel = (own - own[:, r:r + 1]) - (ref - ref[:, r:r + 1])
+    mpjpe_mm = float(1000.0 * np.mean(np.linalg.norm(rel, axis=-1)))
+    return mpjpe_mm, float(np.max(np.abs(own[:, ee, 2] - ref[:, ee, 2])))
 
 
-def end_effector_height_error_m(sim: SimModel, tracked_pos: np.ndarray, ref_qpos: np.ndarray
-                                ) -> float:
-    """Post-hoc largest end-effector height error (m) of an execution against a reference.
-
-    ``max_t max_e |z_e(t) − ẑ_e(t)|`` over the end effectors (``sim.end_effector_index``:
-    ankles and wrists), world z, over the first ``min(S, T)`` states of ``tracked_pos``
-    ``(S, K, 3)`` and ``ref_qpos`` ``(T, nq)`` at the same rate (NaN when either is empty).
-    The quantity of TrackingEnv's end-effector termination, measured after the fact.
-    """
-    from lla_tasks.sim.reference import forward_kinematics
-
-    n = min(len(tracked_pos), len(ref_qpos))
-    if n == 0:
-        return float("nan")
-    ref, _ = forward_kinematics(sim, ref_qpos[:n], sim.tracked_bodies)  # (n, K, 3)
-    ee = sim.end_effector_index
-    return float(np.max(np.abs(tracked_pos[:n, ee, 2] - ref[:, ee, 2])))
+def root_relative_mpjpe_mm(sim: SimModel, tracked_pos: np.ndarray, ref_qpos: np.ndarray
+                           ) -> float:
+    """The MPJPE (mm) of :func:`tracking_errors`."""
+    return tracking_errors(sim, tracked_pos, ref_qpos)[0]
