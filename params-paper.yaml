@@ -318,6 +318,7 @@ tokenizer:
   kmeans_iters: 10
   rotation_trick: false
   source_balance: 0.5
+  paired_share: 0.0
   mirror_prob: 0.5
   std_floor: 0.001
   partitioned: true

@@ -268,6 +268,7 @@ tokenizer:                  # dual-branch VQ-VAE, implicit partitioning (N sub-c
   kmeans_iters: 10
   rotation_trick: false
   source_balance: 0.5
+  paired_share: 0.0         # share of windows from paired clips (0 = natural, 0.24 here; 0.5: cross ratio 2.25 -> 2.06, +29% time)
   mirror_prob: 0.5
   std_floor: 0.001
   partitioned: true         # false = one codebook of equal bits (ablation)

@@ -210,6 +210,33 @@ def test_window_sampler_pads_short_clips_and_marks_pairs() -> None:
     np.testing.assert_array_equal(batch.paired, lengths == 16.0)
 
 
+def test_paired_share_sets_the_paired_clips_probability_mass() -> None:
+    """With ``paired_share`` p the paired clips hold mass p (ratios within each group kept);
+    0 leaves the source-balanced probabilities; a sampled batch shows the share."""
+    from lla_tasks.tokenizer.data import clip_probabilities
+
+    rng = np.random.default_rng(3)
+    mk = lambda i, src, t, paired: ClipData(  # noqa: E731
+        f"c{i}", src, "train", rng.normal(size=(t, 263)).astype(np.float32),
+        rng.normal(size=(t, 7)).astype(np.float32) if paired else None)
+    clips = [mk(0, "synthetic", 40, True), mk(1, "synthetic", 20, True),
+             mk(2, "synthetic", 60, False), mk(3, "bvh", 30, False)]
+    base = clip_probabilities(clips, 0.5)
+    np.testing.assert_allclose(clip_probabilities(clips, 0.5, 0.0), base)
+    # source_balance 0: every frame alike -> paired clips hold 60 of 150 frames
+    np.testing.assert_allclose(clip_probabilities(clips, 0.0), [40 / 150, 20 / 150, 60 / 150,
+                                                                30 / 150])
+    prob = clip_probabilities(clips, 0.0, 0.8)
+    np.testing.assert_allclose(prob, [0.8 * 2 / 3, 0.8 / 3, 0.2 * 2 / 3, 0.2 / 3])
+    norm_h = Normalizer.fit([c.human for c in clips], 1e-3)
+    norm_r = Normalizer.fit([c.robot for c in clips if c.paired], 1e-3)
+    sampler = WindowSampler(clips, 16, norm_h, norm_r, human_mirror(), None, 0.0, 0.0, 0.8)
+    share = float(sampler.sample(4000, np.random.default_rng(0)).paired.mean())
+    assert abs(share - 0.8) < 0.02
+    only_paired = clips[:2]  # nothing to rebalance against
+    np.testing.assert_allclose(clip_probabilities(only_paired, 0.0, 0.8), [2 / 3, 1 / 3])
+
+
 def test_window_sampler_mirroring_without_robot_mirror_drops_pair() -> None:
     """A mirrored paired window without a robot mirror only trains the human branch."""
     clips = _clips()[:1]

@@ -138,7 +138,8 @@ def fit(cfg: TokenizerConfig, prep: Prepared, model_dir: Path, progress: bool = 
     dist.barrier()  # no rank reads a checkpoint while rank 0 cleans the folder
     sampler = WindowSampler(prep.train_clips, cfg.window, prep.norms["human"],
                             prep.norms["robot"], prep.human_mirror, prep.robot_mirror,
-                            cfg.mirror_prob, cfg.source_balance)
+                            cfg.mirror_prob, cfg.source_balance,
+                            cfg.paired_share)
     state = train(cfg, sampler, int(prep.norms["human"].mean.shape[0]), prep.data.robot_dim,
                   model_dir, prep.slices, {"pairing": prep.data.pairing},
                   progress=progress, dist=dist)

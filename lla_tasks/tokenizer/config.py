@@ -99,6 +99,12 @@ class TokenizerConfig:
     source's weight, the sources' total masses ∝ frames^(1 - source_balance): 0 = every frame
     alike, 1 = every source (synthetic, bvh, deepmimic, amass) alike. 0.5 keeps the small real
     sets from drowning in synthetic clips."""
+    paired_share: float = 0.0
+    """Share of the training windows drawn from paired clips (those with a robot motion), the
+    rest from human-only clips: the paired clips' sampling probabilities (after
+    ``source_balance``) are scaled to sum to this. Only paired windows train the robot branch
+    and the cross terms; 0 leaves them at their natural share (0.24 on the default data,
+    26 of 96 clips paired)."""
     mirror_prob: float = 0.5
     """Probability of mirroring a training window left/right (both embodiments together)."""
     std_floor: float = 1e-3
@@ -147,7 +153,7 @@ class TokenizerConfig:
                      "warmup_steps", "threads"):
             if getattr(self, name) < 0:
                 raise ValueError(f"`{name}` must be >= 0")
-        for name in ("mirror_prob", "lr_decay_start", "source_balance"):
+        for name in ("mirror_prob", "lr_decay_start", "source_balance", "paired_share"):
             if not 0 <= getattr(self, name) <= 1:
                 raise ValueError(f"`{name}` must be in the range [0, 1]")
         if not 0 <= self.dead_code_ratio < 1:

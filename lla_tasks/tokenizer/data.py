@@ -311,9 +311,13 @@ class Batch:
     paired: np.ndarray  # (B,) bool: the robot window is real
 
 
-def clip_probabilities(clips: list[ClipData], source_balance: float) -> np.ndarray:
+def clip_probabilities(clips: list[ClipData], source_balance: float, paired_share: float = 0.0
+                       ) -> np.ndarray:
     """Sampling probability ``(C,)`` of each clip: ∝ frames within a source; source masses
-    ∝ (source frames)^(1 - source_balance) (see ``TokenizerConfig.source_balance``)."""
+    ∝ (source frames)^(1 - source_balance) (see ``TokenizerConfig.source_balance``). With
+    ``paired_share`` in (0, 1) and both paired and unpaired clips present, the paired clips'
+    probabilities are then scaled to sum to ``paired_share`` and the others to the rest
+    (``TokenizerConfig.paired_share``)."""
     lengths = np.array([len(c.human) for c in clips], np.float64)
     sources = np.array([c.source for c in clips])
     prob = np.zeros(len(clips))
@@ -321,7 +325,12 @@ def clip_probabilities(clips: list[ClipData], source_balance: float) -> np.ndarr
         sel = sources == src
         total = lengths[sel].sum()
         prob[sel] = lengths[sel] / total * total ** (1.0 - source_balance)
-    return prob / prob.sum()
+    prob /= prob.sum()
+    paired = np.array([c.paired for c in clips])
+    if 0.0 < paired_share <= 1.0 and paired.any() and not paired.all():
+        prob[paired] *= paired_share / prob[paired].sum()
+        prob[~paired] *= (1.0 - paired_share) / prob[~paired].sum()
+    return prob
 
 
 class WindowSampler:
@@ -333,7 +342,7 @@ class WindowSampler:
     def __init__(self, clips: list[ClipData], window: int, human_norm: Normalizer,
                  robot_norm: Normalizer, human_mirror_: FeatureMirror,
                  robot_mirror_: FeatureMirror | None, mirror_prob: float,
-                 source_balance: float = 0.0) -> None:
+                 source_balance: float = 0.0, paired_share: float = 0.0) -> None:
         if not clips:
             raise LlaError("no training clips")
         self.clips = clips
@@ -341,7 +350,7 @@ class WindowSampler:
         self.human_norm, self.robot_norm = human_norm, robot_norm
         self.mirrors = (human_mirror_, robot_mirror_)
         self.mirror_prob = mirror_prob
-        self.prob = clip_probabilities(clips, source_balance)
+        self.prob = clip_probabilities(clips, source_balance, paired_share)
         self.robot_dim = len(robot_norm.mean)
 
     def _window(self, clip: ClipData, rng: np.random.Generator
