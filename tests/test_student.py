@@ -567,3 +567,36 @@ def test_scored_reason_checks_end_effectors_before_the_mean_error() -> None:
     assert _scored_reason(46.0, 0.10, cfg) == "ok"
     with pytest.raises(ValueError, match="end_effector_height_m"):
         StudentConfig(end_effector_height_m=0.0)
+
+
+def test_survival_is_the_share_of_the_clip_and_at_most_one() -> None:
+    """9 of 10 steps is 0.9; a run-time execution longer than the clip counts as 1, not more."""
+    from lla_tasks.sim.rollout import RolloutResult, summarize
+
+    def res(clip: str, steps: int, ok: bool = True) -> RolloutResult:
+        return RolloutResult(clip, ok, "ok" if ok else "anchor_height", [], 11, steps, 10.0,
+                             float("nan"), "x")
+
+    assert summarize([res("a", 9)])["survival"] == pytest.approx(0.9)
+    assert summarize([res("a", 30)])["survival"] == 1.0
+    assert summarize([res("a", 30), res("b", 5, False)])["survival"] == pytest.approx(0.75)
+
+
+def test_per_clip_summary_counts_every_episode_of_a_clip() -> None:
+    """Three episodes of one clip (two successes) give 2/3 and their mean MPJPE, not the last
+    episode's verdict; clips keep their first-seen order."""
+    from lla_tasks.sim.rollout import RolloutResult
+    from lla_tasks.stages.student import per_clip_summary
+
+    def res(clip: str, ok: bool, mm: float) -> RolloutResult:
+        return RolloutResult(clip, ok, "ok" if ok else "end_effector_height", [], 11, 10, mm,
+                             float("nan"), "x")
+
+    out = per_clip_summary([res("b", True, 10.0), res("a", False, 40.0), res("b", True, 20.0),
+                            res("b", False, 60.0)])
+    assert list(out) == ["b", "a"]
+    assert out["b"]["episodes"] == 3 and out["b"]["success_rate"] == pytest.approx(2 / 3)
+    assert out["b"]["mpjpe_mm"] == pytest.approx(30.0)
+    assert out["b"]["reasons"] == {"end_effector_height": 1, "ok": 2}
+    assert out["a"] == {"episodes": 1, "success_rate": 0.0, "mpjpe_mm": 40.0,
+                        "reasons": {"end_effector_height": 1}}

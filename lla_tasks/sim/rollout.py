@@ -37,6 +37,7 @@ __all__ = [
     "rollout_config",
     "rollout_clips",
     "summarize",
+    "survival",
 ]
 
 
@@ -232,6 +233,13 @@ def rollout_clips(sim: SimModel, cfg: SimConfig, refs: Sequence[ReferenceMotion]
     return out
 
 
+def survival(result: RolloutResult) -> float:
+    """Share of the clip's ``frames − 1`` steps run before the first termination, at most 1
+    (a run-time execution of S tokens runs ``10·S`` steps, which can exceed the clip)."""
+    span = max(result.frames - 1, 1)
+    return min(result.steps, span) / span
+
+
 def summarize(results: Sequence[RolloutResult]) -> dict:
     """Success rate, mean MPJPE (all episodes and successful ones) and reason counts."""
     n = len(results)
@@ -245,6 +253,6 @@ def summarize(results: Sequence[RolloutResult]) -> dict:
         "mpjpe_mm": float(np.mean([r.mpjpe_mm for r in results])) if n else float("nan"),
         "g_mpjpe_mm": float(np.mean([r.g_mpjpe_mm for r in results])) if n else float("nan"),
         "mpjpe_mm_success": float(np.mean([r.mpjpe_mm for r in ok])) if ok else float("nan"),
-        "survival": float(np.mean([r.steps / max(r.frames - 1, 1) for r in results])) if n else 0.0,
+        "survival": float(np.mean([survival(r) for r in results])) if n else 0.0,
         "reasons": dict(sorted(counts.items())),
     }

@@ -50,7 +50,8 @@ from lla_tasks.io.atomic import (
     remove_stale_temporaries,
 )
 
-__all__ = ["StudentConfig", "select_clips", "align_reference", "evaluate", "run"]
+__all__ = ["StudentConfig", "select_clips", "align_reference", "evaluate", "per_clip_summary",
+           "run"]
 
 log = logging.getLogger(__name__)
 
@@ -138,15 +139,26 @@ def align_reference(qpos: np.ndarray, start: np.ndarray) -> np.ndarray:
     return out
 
 
+def per_clip_summary(results: list) -> dict:
+    """``{clip_id: {episodes, success_rate, mpjpe_mm, reasons}}`` over every episode of each
+    clip (in first-seen order), so that several episodes per clip are all counted."""
+    from lla_tasks.sim.rollout import summarize
+
+    out = {}
+    for c in dict.fromkeys(r.clip_id for r in results):
+        s = summarize([r for r in results if r.clip_id == c])
+        out[c] = {"episodes": s["episodes"], "success_rate": s["success_rate"],
+                  "mpjpe_mm": round(s["mpjpe_mm"], 2), "reasons": s["reasons"]}
+    return out
+
+
 def _row(name: str, results: list, extra: dict | None = None) -> dict:
     from lla_tasks.sim.rollout import summarize
 
     s = summarize(results)
     return {"controller": name, "episodes": s["episodes"], "success_rate": s["success_rate"],
             "mpjpe_mm": s["mpjpe_mm"], "survival": s["survival"], "reasons": s["reasons"],
-            "per_clip": {r.clip_id: {"success": r.success, "reason": r.reason,
-                                     "mpjpe_mm": round(r.mpjpe_mm, 2)} for r in results},
-            **(extra or {})}
+            "per_clip": per_clip_summary(results), **(extra or {})}
 
 
 def _scored_reason(mpjpe_mm: float, ee_height_m: float, cfg: StudentConfig) -> str:
@@ -249,8 +261,6 @@ def evaluate(cfg: StudentConfig, teacher_path: Path, policy_path: Path, tok: Any
     if n == 0:
         return rows, None
     rnd = _tracking_rows(sim, sim_cfg, teacher, policy, refs, by_clip, cfg, n, randomize=True)
-    rnd = {k: {f: v for f, v in r.items() if f != "per_clip"}  # several episodes per clip
-           for k, r in rnd.items()}
     return rows, {"episodes_per_clip": n, "table": rnd, "acceptance": _ratios(rnd)}
 
 
@@ -296,7 +306,23 @@ def _markdown(report: dict) -> str:
         a = rnd["acceptance"]
         lines += ["", f"Success ratio {fmt(a['success_ratio'])}, MPJPE ratio "
                   f"{fmt(a['mpjpe_ratio'])} ({'met' if a['accepted'] else 'not met'}).", ""]
+        lines += _per_clip_markdown(rnd["table"])
     return "\n".join(lines)
+
+
+def _per_clip_markdown(table: dict) -> list[str]:
+    """Success rate per clip (rows) and controller (columns)."""
+    keys = [k for k, r in table.items() if r.get("per_clip")]
+    if not keys:
+        return []
+    clips = list(dict.fromkeys(c for k in keys for c in table[k]["per_clip"]))
+    lines = ["Success rate per clip:", "", "| clip | " + " | ".join(keys) + " |",
+             "|---|" + "---|" * len(keys)]
+    for c in clips:
+        cells = [table[k]["per_clip"].get(c) for k in keys]
+        lines.append(f"| {c} | " + " | ".join(
+            "—" if v is None else f"{v['success_rate']:.2f}" for v in cells) + " |")
+    return lines + [""]
 
 
 def _plot_curves(csv_path: Path, png: Path) -> None:
