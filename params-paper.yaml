@@ -371,6 +371,7 @@ teacher:
       joint_pos_weight: 0.5
       joint_pos_sigma: 0.5
       action_rate_weight: -0.1
+      action_rate_reference_hz: 10.0
       joint_limit_weight: -10.0
       soft_limit_factor: 0.9
       undesired_contact_weight: -0.1
@@ -479,6 +480,7 @@ filter:
       joint_pos_weight: 0.5
       joint_pos_sigma: 0.5
       action_rate_weight: -0.1
+      action_rate_reference_hz: 10.0
       joint_limit_weight: -10.0
       soft_limit_factor: 0.9
       undesired_contact_weight: -0.1

@@ -303,7 +303,7 @@ teacher:
       body_pos_weight: 1.0, body_pos_sigma: 0.3, body_ori_weight: 1.0, body_ori_sigma: 0.4, body_lin_vel_weight: 1.0,
       body_lin_vel_sigma: 1.0, body_ang_vel_weight: 1.0, body_ang_vel_sigma: 3.14, joint_pos_weight: 0.5,
       joint_pos_sigma: 0.5, action_rate_weight: -0.1, joint_limit_weight: -10.0, soft_limit_factor: 0.9,
-      undesired_contact_weight: -0.1, termination_weight: -10.0, only_positive: true}
+      action_rate_reference_hz: 10.0, undesired_contact_weight: -0.1, termination_weight: -10.0, only_positive: true}
     terminations: {anchor_height: 0.25, anchor_orientation: 0.8, end_effector_height: 0.25, ground_contact: true}
     reset: {random_start: true, joint_noise: 0.05, root_pos_noise: 0.02, max_episode_seconds: 10.0}
     randomization:
@@ -368,7 +368,7 @@ filter:
       body_pos_weight: 1.0, body_pos_sigma: 0.3, body_ori_weight: 1.0, body_ori_sigma: 0.4, body_lin_vel_weight: 1.0,
       body_lin_vel_sigma: 1.0, body_ang_vel_weight: 1.0, body_ang_vel_sigma: 3.14, joint_pos_weight: 0.5,
       joint_pos_sigma: 0.5, action_rate_weight: -0.1, joint_limit_weight: -10.0, soft_limit_factor: 0.9,
-      undesired_contact_weight: -0.1, termination_weight: -10.0, only_positive: true}
+      action_rate_reference_hz: 10.0, undesired_contact_weight: -0.1, termination_weight: -10.0, only_positive: true}
     terminations: {anchor_height: 0.25, anchor_orientation: 0.8, end_effector_height: 0.25, ground_contact: true}
     reset: {random_start: true, joint_noise: 0.05, root_pos_noise: 0.02, max_episode_seconds: 10.0}
     randomization:

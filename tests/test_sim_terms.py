@@ -88,6 +88,35 @@ def test_only_positive_clips_the_step_total_but_not_the_failure_penalty() -> Non
     assert total[0] == pytest.approx(cfg.termination_weight)
 
 
+def test_action_rate_costs_the_same_joint_target_motion_at_any_pd_stiffness(
+        menagerie_root) -> None:
+    """One joint-target trajectory (rad) costs the same action-rate penalty under the 10 Hz
+    and the 40 Hz PD recipe, although its normalised actions differ 16x; at 10 Hz (the
+    reference) the penalty is BeyondMimic's -0.1 * |a_t - a_(t-1)|^2 * dt of those actions."""
+    from lla_tasks.sim.config import PDConfig, SimConfig
+    from lla_tasks.sim.model import build_sim_model
+    from lla_tasks.sim.rewards import action_rate_unit_scale
+
+    cfg = RewardConfig()
+    dq = np.full((1, 29), 0.02)  # every joint target moves 0.02 rad in one control step
+    costs = {}
+    for hz in (10.0, 40.0):
+        pd = PDConfig(natural_frequency_hz=hz)
+        sim = build_sim_model(SimConfig(pd=pd))
+        a0 = np.zeros((1, sim.num_joints))
+        a1 = dq / sim.action_scale  # normalised actions of the moved targets
+        _, terms = compute_rewards(cfg, _state(), _state(), 1, a1, a0,
+                                   np.tile([-9.0, 9.0], (NJ, 1)), np.zeros(1),
+                                   np.array([False]), 0.02, action_rate_unit_scale(cfg, pd))
+        costs[hz] = dict(zip(TERM_NAMES, terms[0], strict=True))["action_rate"]
+        if hz == 10.0:
+            assert costs[hz] == pytest.approx(-0.1 * float(np.sum(a1 ** 2)) * 0.02)
+    assert costs[40.0] == pytest.approx(costs[10.0], rel=1e-9)
+    own_units = RewardConfig(action_rate_reference_hz=0.0)
+    assert action_rate_unit_scale(own_units, PDConfig(natural_frequency_hz=40.0)) == 1.0
+    assert action_rate_unit_scale(cfg, PDConfig(natural_frequency_hz=40.0)) == 1.0 / 16.0
+
+
 def test_goal_is_identity_when_reference_equals_robot() -> None:
     """g_t has zero root offset and the identity 6-D rotation when reference equals robot."""
     goal = tracking_goal(_state(yaw=0.7), _state(yaw=0.7), root=0)

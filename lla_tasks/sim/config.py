@@ -175,7 +175,18 @@ class RewardConfig:
     joint_pos_sigma: float = 0.5
     """Width (rad, RMS over joints)."""
     action_rate_weight: float = -0.1
-    """Regularisation: ‖a_t − a_{t−1}‖²."""
+    """Regularisation: ‖a_t − a_{t−1}‖², with ``a`` in the units of
+    ``action_rate_reference_hz``."""
+    action_rate_reference_hz: float = 10.0
+    """The action-rate penalty measures the change of the joint targets in the normalised
+    units the PD recipe at this natural frequency (and action scale factor 0.25) would give
+    them: ``a_ref = a · (factor / 0.25) · (f_ref / f)²`` (``a_ref = scale ⊙ a / scale_ref``;
+    Kp = J·ω², so the ratio is the same for every joint). BeyondMimic's −0.1 weight is
+    calibrated for its 10 Hz recipe; in the policy's own units a stiffer recipe makes the same
+    target motion cost (f / 10 Hz)⁴ as much: at 40 Hz the reference's own motion cost −0.3 to
+    −0.9 per step against at most +0.09 of tracking, so ``only_positive`` clipped nearly
+    every moving step's reward to 0 and PPO learned nothing over PD replay. 0 = the policy's
+    own units."""
     joint_limit_weight: float = -10.0
     """Regularisation: Σ distance (rad) beyond the soft joint limits."""
     soft_limit_factor: float = 0.9
@@ -192,6 +203,8 @@ class RewardConfig:
     9 steps over 150 iterations without the clip)."""
 
     def __post_init__(self) -> None:
+        if self.action_rate_reference_hz < 0:
+            raise ValueError("`action_rate_reference_hz` must be >= 0 (0: the policy's units)")
         _check_positive(anchor_pos_sigma=self.anchor_pos_sigma,
                         anchor_ori_sigma=self.anchor_ori_sigma,
                         body_pos_sigma=self.body_pos_sigma, body_ori_sigma=self.body_ori_sigma,

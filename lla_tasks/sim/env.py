@@ -32,7 +32,12 @@ from lla_tasks.sim.model import SimModel
 from lla_tasks.sim.observations import KinematicState
 from lla_tasks.sim.quat import cross
 from lla_tasks.sim.reference import ReferenceMotion
-from lla_tasks.sim.rewards import TERM_NAMES, compute_rewards, soft_joint_limits
+from lla_tasks.sim.rewards import (
+    TERM_NAMES,
+    action_rate_unit_scale,
+    compute_rewards,
+    soft_joint_limits,
+)
 from lla_tasks.sim.terminations import check_terminations
 
 __all__ = ["ReferenceLibrary", "StepOutput", "TrackingEnv", "pd_step", "set_state",
@@ -169,6 +174,7 @@ class TrackingEnv:
         self.body_ipos = np.tile(base.body_ipos, (num_envs, 1, 1))  # (N, nbody, 3) m
         self.max_episode_length = int(round(cfg.reset.max_episode_seconds / self.dt))
         self.soft_limits = soft_joint_limits(sim.joint_range, cfg.rewards.soft_limit_factor)
+        self.action_unit = action_rate_unit_scale(cfg.rewards, cfg.pd)
         self.weights = np.full(self.lib.num_bins, 1.0 / self.lib.num_bins)
         self._alloc()
 
@@ -367,7 +373,7 @@ class TrackingEnv:
                                | (self.episode_length >= self.max_episode_length))
         reward, terms = compute_rewards(self.cfg.rewards, robot, ref, sim.anchor_index, a,
                                         self.last_action, self.soft_limits, self.bad_contacts,
-                                        failed, self.dt)
+                                        failed, self.dt, self.action_unit)
         out = StepOutput(
             policy=np.empty(0), critic=np.empty(0), reward=reward.astype(np.float32),
             terminated=failed, truncated=truncated, reason=flags.astype(np.int32),

@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from lla_tasks.sim.config import RewardConfig
+from lla_tasks.sim.config import PDConfig, RewardConfig
 from lla_tasks.sim.observations import KinematicState
 from lla_tasks.sim.quat import quat_conj, quat_error_angle, quat_mul, quat_rotate, yaw_quat
 
@@ -28,6 +28,7 @@ __all__ = [
     "velocity_error",
     "joint_pos_error",
     "action_rate",
+    "action_rate_unit_scale",
     "joint_limit_violation",
     "soft_joint_limits",
     "compute_rewards",
@@ -94,6 +95,21 @@ def joint_pos_error(robot: KinematicState, ref: KinematicState) -> np.ndarray:
     return np.mean((robot.joint_pos - ref.joint_pos) ** 2, axis=-1)
 
 
+REFERENCE_ACTION_SCALE_FACTOR = 0.25
+"""BeyondMimic's action scale factor (action scale = factor · effort / Kp)."""
+
+
+def action_rate_unit_scale(rewards: RewardConfig, pd: PDConfig) -> float:
+    """Factor from the policy's normalised actions to those of the PD recipe at
+    ``rewards.action_rate_reference_hz`` (see ``RewardConfig.action_rate_reference_hz``):
+    ``(factor / 0.25) · (f_ref / f)²``; 1 when the reference is 0."""
+    f_ref = rewards.action_rate_reference_hz
+    if f_ref == 0:
+        return 1.0
+    return (pd.action_scale_factor / REFERENCE_ACTION_SCALE_FACTOR
+            * (f_ref / pd.natural_frequency_hz) ** 2)
+
+
 def action_rate(action: np.ndarray, last_action: np.ndarray) -> np.ndarray:
     """``‖a_t − a_{t−1}‖²`` of normalised actions ``(N, nj)`` → ``(N,)``."""
     return np.sum((action - last_action) ** 2, axis=-1)
@@ -115,8 +131,8 @@ def joint_limit_violation(joint_pos: np.ndarray, soft: np.ndarray) -> np.ndarray
 
 def compute_rewards(cfg: RewardConfig, robot: KinematicState, ref: KinematicState, anchor: int,
                     action: np.ndarray, last_action: np.ndarray, soft_limits: np.ndarray,
-                    bad_contacts: np.ndarray, failed: np.ndarray, dt: float
-                    ) -> tuple[np.ndarray, np.ndarray]:
+                    bad_contacts: np.ndarray, failed: np.ndarray, dt: float,
+                    action_unit: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
     """The total reward and its weighted terms.
 
     Args:
@@ -129,6 +145,8 @@ def compute_rewards(cfg: RewardConfig, robot: KinematicState, ref: KinematicStat
         bad_contacts: ``(N,)`` number of contacts of non-allowed bodies.
         failed: ``(N,)`` bool, the step ended the episode by failure.
         dt: Control period (s).
+        action_unit: Factor on both actions in the action-rate term
+            (:func:`action_rate_unit_scale`).
 
     Returns:
         ``(N,)`` total and ``(N, len(TERM_NAMES))`` weighted terms (each · dt), float64. With
@@ -147,7 +165,7 @@ def compute_rewards(cfg: RewardConfig, robot: KinematicState, ref: KinematicStat
         (cfg.body_ang_vel_weight, exp_kernel(velocity_error(robot.body_ang_vel, ref.body_ang_vel),
                                              cfg.body_ang_vel_sigma)),
         (cfg.joint_pos_weight, exp_kernel(joint_pos_error(robot, ref), cfg.joint_pos_sigma)),
-        (cfg.action_rate_weight, action_rate(action, last_action)),
+        (cfg.action_rate_weight, action_rate(action_unit * action, action_unit * last_action)),
         (cfg.joint_limit_weight, joint_limit_violation(robot.joint_pos, soft_limits)),
         (cfg.undesired_contact_weight, bad_contacts.astype(np.float64)),
         (cfg.termination_weight, failed.astype(np.float64)),
