@@ -99,8 +99,6 @@ class CvaeConfig:
         for name in ("prior_hidden", "encoder_hidden", "decoder_hidden"):
             if not getattr(self, name) or min(getattr(self, name)) < 1:
                 raise ValueError(f"`{name}` must be a non-empty list of widths >= 1")
-        if self.kl_weight < 0:
-            raise ValueError("`kl_weight` must be >= 0")
         if self.min_log_std >= self.max_log_std:
             raise ValueError("`min_log_std` must be < `max_log_std`")
 
