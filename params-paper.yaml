@@ -611,6 +611,7 @@ student:
     max_samples: 400000
     human_token_prob: 0.5
     eval_clips: 8
+    loss_units: action
   heldout_splits:
   - val
   - test

@@ -463,6 +463,7 @@ student:                    # token-driven CVAE student distilled from the teach
     max_samples: 400000
     human_token_prob: 0.5     # condition on the clip's human-side tokens half of the time
     eval_clips: 8
+    loss_units: action        # action | radians | torque: units of the per-joint imitation error
   heldout_splits: [val, test]
   eval_max_clips: 0
   randomized_episodes: 20  # per held-out clip: teacher vs student with domain randomisation

@@ -600,3 +600,42 @@ def test_per_clip_summary_counts_every_episode_of_a_clip() -> None:
     assert out["b"]["reasons"] == {"end_effector_height": 1, "ok": 2}
     assert out["a"] == {"episodes": 1, "success_rate": 0.0, "mpjpe_mm": 40.0,
                         "reasons": {"end_effector_height": 1}}
+
+
+def test_imitation_weights_express_the_error_in_radians_or_newton_metres() -> None:
+    """radians weighs joint j by scale_j², torque by effort_j², each normalised to mean 1."""
+    from lla_tasks.control.student.dagger import imitation_weights
+
+    scale, effort = np.array([0.01, 0.02, 0.04]), np.array([5.0, 25.0, 100.0])
+    np.testing.assert_allclose(imitation_weights("action", scale, effort), 1.0)
+    w = imitation_weights("radians", scale, effort)
+    np.testing.assert_allclose(w, np.array([1.0, 4.0, 16.0]) / 7.0)
+    w = imitation_weights("torque", scale, effort)
+    np.testing.assert_allclose(w, np.array([1.0, 25.0, 400.0]) / 142.0)
+    with pytest.raises(ValueError, match="unknown loss units"):
+        imitation_weights("furlongs", scale, effort)
+
+
+def test_train_epochs_weighs_each_joints_squared_error() -> None:
+    """With a learning rate too small to move the weights, the reported imitation loss is the
+    weighted squared error of the untrained student: weight nj on one joint gives nj times
+    that joint's mean squared error."""
+    from lla_tasks.control.student.dagger import train_epochs
+
+    nj, data = 5, _token_task(256, 5, 1)
+    cfg = from_mapping(StudentConfig, {
+        "cvae": {"latent_dim": 4, "prior_hidden": [8], "encoder_hidden": [8],
+                 "decoder_hidden": [8], "prior_imitation_weight": 1.0},
+        "mask": {"tokens_only_prob": 1.0},  # the training prior sees what act() sees
+        "dagger": {"epochs": 1, "batch_size": 256, "lr": 1e-30}})
+    m = _model(cfg.cvae, nj)
+    opt = torch.optim.Adam(m.parameters(), lr=cfg.dagger.lr)
+    with torch.no_grad():
+        m.set_normalizer(torch.from_numpy(data.prop), torch.from_numpy(data.goal))
+        a = m.act(torch.from_numpy(data.prop), torch.from_numpy(data.ids_robot.astype(np.int64)),
+                  torch.from_numpy(data.phase))
+    err = ((a - torch.from_numpy(data.action)) ** 2).mean(0).numpy()  # (nj,) tokens-only path
+    w = np.zeros(nj)
+    w[3] = nj
+    out = train_epochs(m, opt, data, cfg, torch.Generator().manual_seed(0), w)
+    assert out["prior_imitation_loss"] == pytest.approx(nj * err[3], rel=1e-4)

@@ -136,6 +136,14 @@ class DaggerConfig:
     human-side tokens)."""
     eval_clips: int = 8
     """Training clips rolled out tokens-only after each iteration for the curves (0: none)."""
+    loss_units: Literal["action", "radians", "torque"] = "action"
+    """Units of the per-joint imitation error ‖a_T − a_S‖² (both imitation terms):
+    ``action``: the normalised actions (one unit = a quarter of each motor's torque limit);
+    ``radians``: the joint-target error (``scale ⊙ Δa``); ``torque``: the PD torque error
+    (``0.25·effort ⊙ Δa``, N·m). The per-joint weights are normalised to mean 1, so the
+    loss keeps its scale against λ_KL. In action units the five-N·m wrist servos, whose action
+    scale is 0.0047 rad, take two thirds of the tokens-only error while the knees' error is
+    0.08 rad, 126 N·m RMS (measured on the default data)."""
 
     def __post_init__(self) -> None:
         for name in ("iterations", "num_envs", "steps_per_iteration", "epochs", "batch_size"):

@@ -49,7 +49,8 @@ from lla_tasks.control.student.policy import (
 )
 from lla_tasks.io.atomic import atomic_path
 
-__all__ = ["beta_schedule", "ClipTokens", "DaggerData", "collect", "train_epochs",
+__all__ = ["beta_schedule", "ClipTokens", "DaggerData", "collect", "imitation_weights",
+           "train_epochs",
            "train_student", "latest_checkpoint", "CURVE_COLUMNS"]
 
 log = logging.getLogger(__name__)
@@ -147,12 +148,32 @@ def collect(env, teacher, model: StudentCVAE, tokens: ClipTokens, beta: float, s
                   "teacher_share": teacher_steps / max(steps * len(obs), 1)}
 
 
+def imitation_weights(units: str, action_scale: np.ndarray, effort_limit: np.ndarray
+                      ) -> np.ndarray:
+    """Per-joint weights ``(nj,)`` of the squared action error for ``DaggerConfig.loss_units``:
+    1 (``action``), ``scale²`` (``radians``) or ``effort²`` (``torque``), divided by their
+    mean."""
+    if units == "action":
+        return np.ones(len(action_scale))
+    if units == "radians":
+        w = np.asarray(action_scale, np.float64) ** 2
+    elif units == "torque":
+        w = np.asarray(effort_limit, np.float64) ** 2
+    else:
+        raise ValueError(f"unknown loss units {units!r}")
+    return w / w.mean()
+
+
 def train_epochs(model: StudentCVAE, opt: torch.optim.Optimizer, data: DaggerData,
-                 cfg: StudentConfig, generator: torch.Generator) -> dict:
+                 cfg: StudentConfig, generator: torch.Generator,
+                 joint_weights: np.ndarray | None = None) -> dict:
     """Refit the normaliser, then ``cfg.dagger.epochs`` passes over ``data``; mean losses
     (``imitation_loss`` of the encoder path, ``prior_imitation_loss`` of the acting path
-    D(s, μ_ρ), logged whether or not λ_P trains it, and ``kl``)."""
+    D(s, μ_ρ), logged whether or not λ_P trains it, and ``kl``). ``joint_weights`` ``(nj,)``
+    weigh each joint's squared error (:func:`imitation_weights`; ``None``: 1)."""
     d = cfg.dagger
+    w = (torch.ones(model.num_joints) if joint_weights is None
+         else torch.as_tensor(joint_weights, dtype=torch.float32))
     prop, goal = torch.from_numpy(data.prop), torch.from_numpy(data.goal)
     act, phase = torch.from_numpy(data.action), torch.from_numpy(data.phase)
     ids_r = torch.from_numpy(data.ids_robot.astype(np.int64))
@@ -169,9 +190,9 @@ def train_epochs(model: StudentCVAE, opt: torch.optim.Optimizer, data: DaggerDat
             ids = torch.where(human, ids_h[b], ids_r[b])
             noise = torch.randn(len(b), model.cfg.latent_dim, generator=generator)
             out = model(prop[b], goal[b], keep, ids, phase[b], noise)
-            imitation = ((out["action"] - act[b]) ** 2).sum(-1).mean()
+            imitation = (w * (out["action"] - act[b]) ** 2).sum(-1).mean()
             kl = out["kl"].mean()
-            prior_imitation = ((out["action_prior"] - act[b]) ** 2).sum(-1).mean()
+            prior_imitation = (w * (out["action_prior"] - act[b]) ** 2).sum(-1).mean()
             loss = imitation + model.cfg.kl_weight * kl
             if model.cfg.prior_imitation_weight > 0:
                 loss = loss + model.cfg.prior_imitation_weight * prior_imitation
@@ -261,6 +282,7 @@ def train_student(cfg: StudentConfig, teacher_path: str | Path,
     spt = steps_per_token(token_seconds, sim.control_dt)
     refs = [ReferenceMotion.from_qpos(sim, q, 1.0 / sim.control_dt, c) for c, q in clips]
     nj = sim.num_joints
+    weights = imitation_weights(cfg.dagger.loss_units, sim.action_scale, sim.effort_limit)
     torch.manual_seed(cfg.seed)
     model = StudentCVAE(cfg.cvae, proprioception_dim(nj), nj, nj, codebooks,
                         int(codebooks.shape[0]), int(codebooks.shape[1]))
@@ -290,7 +312,7 @@ def train_student(cfg: StudentConfig, teacher_path: str | Path,
         new.save(ckpt_dir / f"data_{it:04d}.npz")
         parts.append(new)
         data = DaggerData.concat(parts, cfg.dagger.max_samples)
-        losses = train_epochs(model, opt, data, cfg, gen)
+        losses = train_epochs(model, opt, data, cfg, gen, weights)
         state = _policy_state(model, {**meta, "iteration": it + 1})
         ev = _evaluate(state, sim, sim_cfg, refs, tokens, cfg)
         rows.append({"iteration": it, "beta": beta, "samples": len(new), "dataset": len(data),
