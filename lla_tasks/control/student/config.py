@@ -143,7 +143,10 @@ class DaggerConfig:
     (``0.25·effort ⊙ Δa``, N·m). The per-joint weights are normalised to mean 1, so the
     loss keeps its scale against λ_KL. In action units the five-N·m wrist servos, whose action
     scale is 0.0047 rad, take two thirds of the tokens-only error while the knees' error is
-    0.08 rad, 126 N·m RMS (measured on the default data)."""
+    0.08 rad, 126 N·m RMS (measured on the default data). Randomised success on the 7 held-out
+    clips (140 episodes; teacher 0.49), tokens-only / unmasked: action 0.29 / 0.31, radians
+    0.29 / 0.41, torque 0.19 / 0.36: the unit changes how well the dense goal is imitated,
+    not what the tokens carry, so the default stays."""
 
     def __post_init__(self) -> None:
         for name in ("iterations", "num_envs", "steps_per_iteration", "epochs", "batch_size"):
