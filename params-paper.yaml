@@ -619,6 +619,7 @@ student:
   randomized_episodes: 100
   mpjpe_threshold_mm: 100.0
   end_effector_height_m: 0.25   # scored rows: every ankle/wrist within this height of the clip
+  start_pose: rest
   log_rollouts: 2
   fall_height_fraction: 0.6
   fall_tilt_deg: 60.0

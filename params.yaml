@@ -469,6 +469,7 @@ student:                    # token-driven CVAE student distilled from the teach
   randomized_episodes: 20  # per held-out clip: teacher vs student with domain randomisation
   mpjpe_threshold_mm: 100.0
   end_effector_height_m: 0.25   # scored rows: every ankle/wrist within this height of the clip
+  start_pose: rest          # run-time start: rest (training clips' first frames) | nominal
   log_rollouts: 2
   fall_height_fraction: 0.6
   fall_tilt_deg: 60.0

@@ -639,3 +639,49 @@ def test_train_epochs_weighs_each_joints_squared_error() -> None:
     w[3] = nj
     out = train_epochs(m, opt, data, cfg, torch.Generator().manual_seed(0), w)
     assert out["prior_imitation_loss"] == pytest.approx(nj * err[3], rel=1e-4)
+
+
+def test_rest_pose_is_the_clips_shared_start_at_the_origin_heading_zero() -> None:
+    """Two first frames at other places and headings, pitched 0.1 rad forward: the rest pose
+    is at x = y = 0 with heading 0, keeps the 0.1 rad pitch, the mean height and the mean
+    joint angles."""
+    from lla_tasks.control.student.runtime import rest_pose
+    from lla_tasks.sim.quat import quat_from_axis_angle, quat_mul, yaw_quat
+
+    z, y = np.array([0.0, 0.0, 1.0]), np.array([0.0, 1.0, 0.0])
+    pitch = quat_from_axis_angle(y, 0.1)
+    frames = np.zeros((2, 9))
+    for i, (xy, heading, height, joints) in enumerate(
+            (((3.0, -1.0), 0.7, 0.78, (0.2, -0.4)), ((-2.0, 5.0), -2.5, 0.80, (0.4, 0.0)))):
+        frames[i, :2], frames[i, 2], frames[i, 7:] = xy, height, joints
+        frames[i, 3:7] = quat_mul(quat_from_axis_angle(z, heading), pitch)
+    frames[1, 3:7] *= -1.0  # the other hemisphere: the same rotation
+    rest = rest_pose(frames)
+    np.testing.assert_allclose(rest[:3], [0.0, 0.0, 0.79])
+    np.testing.assert_allclose(yaw_quat(rest[3:7]), [1.0, 0.0, 0.0, 0.0], atol=1e-12)
+    np.testing.assert_allclose(rest[3:7], pitch, atol=1e-12)
+    np.testing.assert_allclose(rest[7:], [0.3, -0.2])
+    with pytest.raises(ValueError, match="first frames"):
+        rest_pose(np.zeros((0, 9)))
+
+
+def test_runtime_starts_from_the_students_rest_pose(sim, student_dir, clips) -> None:
+    """The trained student stores the rest pose of its clips' first frames and every run
+    starts there (joint angles exactly, before the first step); without one, the nominal
+    pose."""
+    from lla_tasks.control.student.runtime import TokenRuntime, rest_pose
+
+    policy = load_student(student_dir / "unitree_g1" / "policy.pt")
+    expected = rest_pose(np.stack([q[0] for _, q in clips]))
+    np.testing.assert_allclose(policy.start_qpos, expected)
+    tokens = np.zeros((2, N_CB), np.int64)
+    roll = TokenRuntime(sim, policy, 0.6, 60.0).run(tokens)
+    np.testing.assert_allclose(roll.qpos[0, sim.qpos_adr], expected[sim.qpos_adr], atol=1e-12)
+    bent = expected.copy()
+    bent[sim.qpos_adr[:6]] += 0.05  # any other start: the left leg bent a little more
+    policy.start_qpos = bent
+    roll = TokenRuntime(sim, policy, 0.6, 60.0).run(tokens)
+    np.testing.assert_allclose(roll.qpos[0, sim.qpos_adr], bent[sim.qpos_adr], atol=1e-12)
+    policy.start_qpos = None
+    roll = TokenRuntime(sim, policy, 0.6, 60.0).run(tokens)
+    np.testing.assert_allclose(roll.qpos[0, sim.qpos_adr], sim.nominal_q, atol=1e-12)

@@ -214,6 +214,14 @@ class StudentConfig:
     also need every end effector's (ankles, wrists) world height within this of the clip's at
     every step: TrackingEnv's end-effector termination. MPJPE alone is an average over
     14 bodies: a robot standing through a one-armed wave scores 46 mm and would pass."""
+    start_pose: Literal["rest", "nominal"] = "rest"
+    """Where the run-time path starts (no reference there, so no clip frame to start from):
+    ``rest``: :func:`~.runtime.rest_pose` of the training clips' first frames, stored in
+    ``policy.pt``; ``nominal``: the robot's nominal (menagerie home) pose. On the default data
+    the nominal pose bends the hips and knees 0.25 rad more than any clip's first frame, the
+    40 Hz servos snap to the clip within 0.1 s and the robot falls about a second later: the
+    student's run-time path completed 0 of 7 held-out clips from it and 4 of 7 from the rest
+    pose (the same trained student), the teacher on the dense reference 2 and 4 of 7."""
     log_rollouts: int = 2
     """MCAP logs of this many reference-free token executions (evaluated clips, by id)."""
     fall_height_fraction: float = 0.6

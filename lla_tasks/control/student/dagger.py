@@ -47,6 +47,7 @@ from lla_tasks.control.student.policy import (
     steps_per_token,
     window_ids,
 )
+from lla_tasks.control.student.runtime import rest_pose
 from lla_tasks.io.atomic import atomic_path
 
 __all__ = ["beta_schedule", "ClipTokens", "DaggerData", "collect", "imitation_weights",
@@ -291,7 +292,9 @@ def train_student(cfg: StudentConfig, teacher_path: str | Path,
             "num_codebooks": int(codebooks.shape[0]), "codebook_size": int(codebooks.shape[1]),
             "steps_per_token": spt, "token_seconds": token_seconds, "robot": cfg.robot,
             "sim_config": to_mapping(sim_cfg), "teacher": str(teacher_path),
-            "clip_ids": [c for c, _ in clips], "config": to_mapping(cfg), **(extra_meta or {})}
+            "clip_ids": [c for c, _ in clips], "config": to_mapping(cfg),
+            "start_qpos": (rest_pose(np.stack([q[0] for _, q in clips])).tolist()
+                           if cfg.start_pose == "rest" else None), **(extra_meta or {})}
     start, rows = 0, []
     ckpt = latest_checkpoint(out_dir) if cfg.resume else None
     if ckpt is not None:

@@ -99,6 +99,10 @@ class StudentPolicy:
         self.num_codebooks = int(state["num_codebooks"])
         self.codebook_size = int(state["codebook_size"])
         self.lookahead = self.cvae_cfg.lookahead_tokens
+        start = state.get("start_qpos")
+        self.start_qpos: np.ndarray | None = (None if start is None
+                                              else np.asarray(start, np.float64))
+        """``(nq,)`` the run-time start pose (``None``: the nominal pose)."""
         codebooks = state["model"].get("codebooks")
         self.model = StudentCVAE(self.cvae_cfg, self.prop_dim, self.num_joints,
                                  int(state["num_actions"]), codebooks, self.num_codebooks,

@@ -1,11 +1,13 @@
 """Reference-free token execution: the student drives one robot in MuJoCo from tokens only.
 
 There is no reference motion anywhere in this path: no ``ReferenceLibrary``, no tracking
-goal, no reference-relative termination. The robot starts in the nominal standing pose
-(soles on the floor, at rest); at control step t the student sees s_t, the current token
-position's codes (and, with ``cvae.lookahead_tokens``, the next positions' codes:
-:func:`~.policy.token_window`) and the phase (:func:`~.policy.token_at`); each token position lasts
-``steps_per_token`` control steps, so S tokens run ``S · steps_per_token`` steps (0.2 s each).
+goal, no reference-relative termination. The robot starts at rest in the student's start
+pose (``start_qpos`` of ``policy.pt``, :func:`rest_pose` of its training clips' first frames
+with ``student.start_pose: rest``; else the nominal standing pose), soles on the floor.
+At control step t the student sees s_t, the current token position's codes (and, with
+``cvae.lookahead_tokens``, the next positions' codes: :func:`~.policy.token_window`) and the
+phase (:func:`~.policy.token_at`); each token position lasts ``steps_per_token`` control steps,
+so S tokens run ``S · steps_per_token`` steps (0.2 s each).
 
 Fall detection without a reference: the anchor (torso) below ``fall_height_fraction`` of its
 standing height, or tilted more than ``fall_tilt_deg`` from upright (from its projected
@@ -33,7 +35,8 @@ from lla_tasks.sim.quat import cross
 from lla_tasks.sim.rollout import EpisodeRecord
 from lla_tasks.sim.terminations import projected_gravity_z
 
-__all__ = ["TokenRollout", "TokenRuntime", "root_relative_mpjpe_mm", "tracking_errors"]
+__all__ = ["TokenRollout", "TokenRuntime", "rest_pose", "root_relative_mpjpe_mm",
+           "tracking_errors"]
 
 
 @dataclass
@@ -88,9 +91,15 @@ class TokenRuntime:
         self.standing_anchor_z = float(self._state().body_pos[0, sim.anchor_index, 2])
         self.fall_z = fall_height_fraction * self.standing_anchor_z
 
+    @property
+    def start_qpos(self) -> np.ndarray:
+        """``(nq,)`` the pose every run starts in (the policy's, else the nominal one)."""
+        start = self.policy.start_qpos
+        return self.sim.nominal_qpos if start is None else start
+
     def _reset(self) -> None:
-        """Nominal standing pose at rest, lifted out of any floor penetration."""
-        set_state(self.sim.model, self.data, self.sim, self.sim.nominal_qpos,
+        """The start pose at rest, lifted out of any floor penetration."""
+        set_state(self.sim.model, self.data, self.sim, self.start_qpos,
                   np.zeros(self.sim.model.nv))
 
     def _state(self) -> KinematicState:
@@ -162,6 +171,27 @@ class TokenRuntime:
         rec["joint_torque"].append(d.actuator_force.copy())
         rec["qpos"].append(d.qpos.copy())
         rec["tracked"].append(d.xpos[sim.tracked_bodies].copy())
+
+
+def rest_pose(first_frames: np.ndarray) -> np.ndarray:
+    """The start pose of the run-time path from the first frames ``(C, nq)`` of the training
+    clips: at the origin (x = y = 0), heading 0, the mean root height, the mean of the root
+    orientations with their heading removed (hemisphere-aligned, renormalised; the clips'
+    pitch and roll are a few degrees), the mean joint angles. Every clip's motion begins from
+    its own first frame; this is the pose they share, where the nominal (menagerie home) pose
+    bends the G1's hips and knees 0.25 rad more than the default data's clips do."""
+    from lla_tasks.sim.quat import quat_conj, quat_mul, yaw_quat
+
+    q = np.asarray(first_frames, np.float64)
+    if q.ndim != 2 or not len(q) or q.shape[1] < 7:
+        raise ValueError(f"first frames must be (C >= 1, nq), got {q.shape}")
+    tilt = quat_mul(quat_conj(yaw_quat(q[:, 3:7])), q[:, 3:7])  # (C, 4) heading removed
+    tilt *= np.where(tilt[:, :1] < 0, -1.0, 1.0)
+    out = q.mean(0)
+    out[:2] = 0.0
+    mean = tilt.mean(0)
+    out[3:7] = mean / np.linalg.norm(mean)
+    return out
 
 
 def tracking_errors(sim: SimModel, tracked_pos: np.ndarray, ref_qpos: np.ndarray
