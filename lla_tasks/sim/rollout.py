@@ -37,6 +37,7 @@ __all__ = [
     "rollout_config",
     "rollout_clips",
     "summarize",
+    "summarize_per_clip",
     "survival",
 ]
 
@@ -256,3 +257,9 @@ def summarize(results: Sequence[RolloutResult]) -> dict:
         "survival": float(np.mean([survival(r) for r in results])) if n else 0.0,
         "reasons": dict(sorted(counts.items())),
     }
+
+
+def summarize_per_clip(results: Sequence[RolloutResult]) -> dict[str, dict]:
+    """:func:`summarize` of every clip's episodes, keyed by clip id in first-seen order."""
+    return {c: summarize([r for r in results if r.clip_id == c])
+            for c in dict.fromkeys(r.clip_id for r in results)}

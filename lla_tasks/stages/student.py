@@ -142,14 +142,11 @@ def align_reference(qpos: np.ndarray, start: np.ndarray) -> np.ndarray:
 def per_clip_summary(results: list) -> dict:
     """``{clip_id: {episodes, success_rate, mpjpe_mm, reasons}}`` over every episode of each
     clip (in first-seen order), so that several episodes per clip are all counted."""
-    from lla_tasks.sim.rollout import summarize
+    from lla_tasks.sim.rollout import summarize_per_clip
 
-    out = {}
-    for c in dict.fromkeys(r.clip_id for r in results):
-        s = summarize([r for r in results if r.clip_id == c])
-        out[c] = {"episodes": s["episodes"], "success_rate": s["success_rate"],
-                  "mpjpe_mm": round(s["mpjpe_mm"], 2), "reasons": s["reasons"]}
-    return out
+    return {c: {"episodes": s["episodes"], "success_rate": s["success_rate"],
+                "mpjpe_mm": round(s["mpjpe_mm"], 2), "reasons": s["reasons"]}
+            for c, s in summarize_per_clip(results).items()}
 
 
 def _row(name: str, results: list, extra: dict | None = None) -> dict:

@@ -79,7 +79,13 @@ def evaluate(policy: TeacherPolicy, sim: SimModel, cfg: SimConfig,
     """Teacher vs open-loop PD replay on ``refs``: one deterministic episode per clip (frame 0,
     no randomisation) and ``episodes`` randomised ones in total, round-robin over the clips
     (domain randomisation as trained + reset noise, each with its own seed)."""
-    from lla_tasks.sim.rollout import PDReplay, PolicyController, rollout_clips, summarize
+    from lla_tasks.sim.rollout import (
+        PDReplay,
+        PolicyController,
+        rollout_clips,
+        summarize,
+        summarize_per_clip,
+    )
 
     out: dict = {"threshold_mm": threshold_mm}
     jobs = [refs[i % len(refs)] for i in range(episodes)]
@@ -92,9 +98,7 @@ def evaluate(policy: TeacherPolicy, sim: SimModel, cfg: SimConfig,
             rnd = rollout_clips(sim, cfg, jobs, ctrl, threshold_mm, batch_size=32,
                                 randomize=True, seed=seed + 1)
             out[name]["randomized"] = summarize(rnd)
-            out[name]["randomized_per_clip"] = {
-                c: summarize([r for r in rnd if r.clip_id == c]) for c in dict.fromkeys(
-                    r.clip_id for r in jobs)}
+            out[name]["randomized_per_clip"] = summarize_per_clip(rnd)
     return out
 
 

@@ -315,7 +315,7 @@ def clip_probabilities(clips: list[ClipData], source_balance: float, paired_shar
                        ) -> np.ndarray:
     """Sampling probability ``(C,)`` of each clip: ∝ frames within a source; source masses
     ∝ (source frames)^(1 - source_balance) (see ``TokenizerConfig.source_balance``). With
-    ``paired_share`` in (0, 1) and both paired and unpaired clips present, the paired clips'
+    ``paired_share`` in (0, 1] and both paired and unpaired clips present, the paired clips'
     probabilities are then scaled to sum to ``paired_share`` and the others to the rest
     (``TokenizerConfig.paired_share``)."""
     lengths = np.array([len(c.human) for c in clips], np.float64)

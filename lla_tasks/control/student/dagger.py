@@ -51,8 +51,7 @@ from lla_tasks.control.student.runtime import rest_pose
 from lla_tasks.io.atomic import atomic_path
 
 __all__ = ["beta_schedule", "ClipTokens", "DaggerData", "collect", "imitation_weights",
-           "train_epochs",
-           "train_student", "latest_checkpoint", "CURVE_COLUMNS"]
+           "train_epochs", "train_student", "latest_checkpoint", "CURVE_COLUMNS"]
 
 log = logging.getLogger(__name__)
 

@@ -31,7 +31,7 @@ from lla_tasks.sim import observations as obs_terms
 from lla_tasks.sim.env import pd_step, set_state
 from lla_tasks.sim.model import SimModel
 from lla_tasks.sim.observations import KinematicState
-from lla_tasks.sim.quat import cross
+from lla_tasks.sim.quat import cross, quat_conj, quat_mul, yaw_quat
 from lla_tasks.sim.rollout import EpisodeRecord
 from lla_tasks.sim.terminations import projected_gravity_z
 
@@ -180,8 +180,6 @@ def rest_pose(first_frames: np.ndarray) -> np.ndarray:
     pitch and roll are a few degrees), the mean joint angles. Every clip's motion begins from
     its own first frame; this is the pose they share, where the nominal (menagerie home) pose
     bends the G1's hips and knees 0.25 rad more than the default data's clips do."""
-    from lla_tasks.sim.quat import quat_conj, quat_mul, yaw_quat
-
     q = np.asarray(first_frames, np.float64)
     if q.ndim != 2 or not len(q) or q.shape[1] < 7:
         raise ValueError(f"first frames must be (C >= 1, nq), got {q.shape}")
