@@ -59,6 +59,9 @@ retarget:
     tolerance: 0.001
     velocity_limit: 9.42477796   # 3*pi rad/s, as GMR
     posture_cost: 0.05
+    joint_posture_costs:    # DoFs the position targets cannot see: arm twists of a straight arm
+      ".*_shoulder_yaw_joint": 0.5
+      ".*_wrist_(roll|pitch|yaw)_joint": 0.5
   stance:                   # stance detection on the human feet + foot locking
     height_threshold_m: 0.04
     speed_threshold_m_s: 0.4

@@ -14,7 +14,7 @@ Example (every key optional, these are the defaults)::
       menagerie_root: null
       ik: {solver: daqp, damping: 0.001, lm_damping: 0.03, max_iterations: 2,
            first_frame_iterations: 60, tolerance: 0.001, velocity_limit: 9.42477796,
-           posture_cost: 0.05}
+           posture_cost: 0.05, joint_posture_costs: {".*_shoulder_yaw_joint": 0.5}}
       stance: {height_threshold_m: 0.04, speed_threshold_m_s: 0.4, min_duration_s: 0.06,
                max_gap_s: 0.05, blend_s: 0.08, lock_height_m: 0.03, release_height_m: 0.06,
                swing_clearance_m: 0.06, swing_rise_s: 0.08, clearance_scale: 1.0}
@@ -24,6 +24,7 @@ Build it with ``lla_tasks.config.from_mapping(RetargetConfig, params["retarget"]
 
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -51,6 +52,12 @@ class IKConfig:
     """Joint speed limit (rad/s) per QP step, as GMR (3π)."""
     posture_cost: float = 0.05
     """Cost of the posture task pulling joints towards the nominal pose (per rad)."""
+    joint_posture_costs: dict[str, float] = field(default_factory=dict)
+    """Posture costs of single joints, overriding ``posture_cost``: regular expression
+    (``re.fullmatch`` on the hinge joint names) -> cost per rad; the first matching pattern
+    wins. A DoF that the position targets cannot see needs its own cost: the shoulder yaw of a
+    straight arm turns the arm about its own axis, so without one the IK lets it swing at
+    ``velocity_limit``, which no controller or tokenizer can follow."""
 
     def __post_init__(self) -> None:
         if self.damping < 0 or self.lm_damping < 0:
@@ -63,6 +70,13 @@ class IKConfig:
             raise ValueError("ik.velocity_limit must be > 0 (rad/s)")
         if self.posture_cost < 0:
             raise ValueError("ik.posture_cost must be >= 0")
+        for pattern, cost in self.joint_posture_costs.items():
+            try:
+                re.compile(pattern)
+            except re.error as exc:
+                raise ValueError(f"ik.joint_posture_costs: bad pattern {pattern!r}: {exc}") from exc
+            if cost < 0:
+                raise ValueError(f"ik.joint_posture_costs[{pattern!r}] must be >= 0")
 
 
 @dataclass(frozen=True)

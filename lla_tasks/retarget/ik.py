@@ -1,7 +1,8 @@
 """The per-frame mink IK loop (the hot path of the retarget stage).
 
 Everything is built once per clip and robot (:class:`ClipIK`): one ``mink.FrameTask`` per
-body-map entry with a positive cost, a ``PostureTask`` towards the nominal pose, a
+body-map entry with a positive cost, a ``PostureTask`` towards the nominal pose (cost per DoF:
+:func:`posture_costs`), a
 ``ConfigurationLimit`` (joint ranges, never exceeded: each step is bounded by the distance to
 the limit) and a ``VelocityLimit`` (``velocity_limit`` rad/s per step of ``1 / fps`` s). Per frame
 only the task targets are rewritten in place, and each frame starts from the previous frame's
@@ -15,6 +16,7 @@ Targets are world-frame (Z-up, metres) positions and unit quaternions ``(w, x, y
 from __future__ import annotations
 
 import logging
+import re
 from collections.abc import Sequence
 
 import mink
@@ -25,7 +27,7 @@ from lla_tasks.errors import LlaError
 from lla_tasks.retarget.config import IKConfig
 from lla_tasks.robots.registry import BodyTarget, hinge_joint_names
 
-__all__ = ["IKFailedError", "ClipIK"]
+__all__ = ["IKFailedError", "ClipIK", "posture_costs"]
 
 log = logging.getLogger(__name__)
 
@@ -37,6 +39,20 @@ class IKFailedError(LlaError):
         self.frame = frame
         self.detail = detail
         super().__init__(f"IK failed at frame {frame}: {detail}")
+
+
+def posture_costs(model: mujoco.MjModel, cfg: IKConfig) -> np.ndarray:
+    """``(nv,)`` posture-task cost per DoF: ``cfg.posture_cost`` on every hinge, or the cost of
+    the first ``cfg.joint_posture_costs`` pattern its joint name fully matches; 0 on the
+    floating base (mink's posture task ignores it anyway). One config serves every robot, so a
+    pattern that matches none of this model's joints is simply unused.
+    """
+    cost = np.zeros(model.nv)
+    for name in hinge_joint_names(model):
+        dof = model.jnt_dofadr[model.joint(name).id]
+        cost[dof] = next((value for pattern, value in cfg.joint_posture_costs.items()
+                          if re.fullmatch(pattern, name)), cfg.posture_cost)
+    return cost
 
 
 class ClipIK:
@@ -76,8 +92,9 @@ class ClipIK:
         # The tasks' own target arrays, overwritten in place every frame.
         self._targets = [task.transform_target_to_world.wxyz_xyz for task in self.frame_tasks]
         tasks: list[mink.Task] = list(self.frame_tasks)
-        if cfg.posture_cost > 0:
-            posture = mink.PostureTask(model, cost=cfg.posture_cost)
+        posture_cost = posture_costs(model, cfg)
+        if posture_cost.any():
+            posture = mink.PostureTask(model, cost=posture_cost)
             posture.set_target(nominal)
             tasks.append(posture)
         self.tasks = tasks
