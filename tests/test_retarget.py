@@ -11,7 +11,9 @@ from lla_tasks.config import from_mapping
 from lla_tasks.errors import BadClipError, ConfigError
 from lla_tasks.motion.skeleton import JOINT_INDEX, JOINT_NAMES, yup_to_zup
 from lla_tasks.retarget import RetargetConfig, ground, retarget_motion, robot_context
+from lla_tasks.retarget.config import IKConfig
 from lla_tasks.retarget.features import feature_dim, features_to_qpos, robot_features
+from lla_tasks.retarget.ik import posture_costs
 from lla_tasks.retarget.quality import (
     clip_quality,
     foot_skating_cm_s,
@@ -241,6 +243,54 @@ def test_clean_mask_fills_gaps_and_drops_blips() -> None:
     assert ground.runs(out) == [(5, 30)]
 
 
+def arms_raised_sideways(frames: int = 60, top_deg: float = 125.0) -> np.ndarray:
+    """``(frames, 22, 3)`` the standing subject with straight arms (hanging at frame 0) raised
+    sideways in the frontal plane to ``top_deg`` and lowered again (cosine profile)."""
+    pose = np.array([_STAND[n] for n in JOINT_NAMES], dtype=np.float64)
+    out = np.repeat(pose[None], frames, axis=0)
+    theta = np.radians(top_deg) * 0.5 * (1.0 - np.cos(np.pi * np.linspace(0.0, 2.0, frames)))
+    for side, sign in (("left", 1.0), ("right", -1.0)):
+        shoulder = pose[JOINT_INDEX[f"{side}_shoulder"]]
+        direction = np.stack([np.zeros(frames), sign * np.sin(theta), -np.cos(theta)], axis=-1)
+        out[:, JOINT_INDEX[f"{side}_elbow"]] = shoulder + 0.27 * direction
+        out[:, JOINT_INDEX[f"{side}_wrist"]] = shoulder + 0.52 * direction
+    return out.astype(np.float32)
+
+
+def test_straight_arm_raised_sideways_keeps_its_twist(contexts, cfg) -> None:
+    """A straight arm's twist (G1 shoulder yaw, wrist roll) moves no key body, so only its own
+    posture cost holds it: with the default costs it stays within 0.2 rad while the arm rises
+    past the shoulder's gimbal pose (roll 90°); without them the IK swings it over 0.5 rad."""
+    ctx = contexts["unitree_g1"]
+    model = ctx.model
+    twist = [model.jnt_qposadr[model.joint(f"{s}_{j}_joint").id]
+             for s in ("left", "right") for j in ("shoulder_yaw", "wrist_roll")]
+    roll = model.jnt_qposadr[model.joint("left_shoulder_roll_joint").id]
+    held = retarget_motion(arms_raised_sideways(), 20.0, ctx, cfg)
+    assert held.qpos_50hz[:, roll].max() > 1.9  # the arm did rise well above the horizontal
+    assert np.ptp(held.qpos_50hz[:, twist], axis=0).max() < 0.2
+    assert held.quality["key_body_error_mean_cm"] < 0.5
+    free = dataclasses.replace(cfg, ik=dataclasses.replace(cfg.ik, joint_posture_costs={}))
+    swung = retarget_motion(arms_raised_sideways(), 20.0, ctx, free)
+    assert np.ptp(swung.qpos_50hz[:, twist], axis=0).max() > 0.5
+
+
+def test_posture_costs_per_dof(contexts) -> None:
+    """The first matching pattern sets a hinge's cost, others keep posture_cost, the floating
+    base none; a pattern matching nothing (another robot's joint) is unused, not an error."""
+    model = contexts["unitree_g1"].model
+    ik = IKConfig(posture_cost=0.05, joint_posture_costs={
+        ".*_shoulder_yaw_joint": 0.5, "left_.*": 0.2, "Left_Elbow_Yaw": 9.0})
+    cost = posture_costs(model, ik)
+    assert cost.shape == (model.nv,)
+    assert np.all(cost[:6] == 0.0)
+    dof = {model.joint(j).name: model.jnt_dofadr[j] for j in range(1, model.njnt)}
+    assert cost[dof["left_shoulder_yaw_joint"]] == cost[dof["right_shoulder_yaw_joint"]] == 0.5
+    assert cost[dof["left_knee_joint"]] == 0.2
+    assert cost[dof["right_knee_joint"]] == 0.05
+    assert np.count_nonzero(cost == 0.2) == sum(n.startswith("left_") for n in dof) - 1
+
+
 def test_config_rejects_unknown_keys_and_bad_values() -> None:
     """The params block is validated: a typo or an out-of-range value is a ConfigError."""
     assert from_mapping(RetargetConfig, {"robots": ["unitree_g1"]}).robots == ("unitree_g1",)
@@ -250,6 +300,10 @@ def test_config_rejects_unknown_keys_and_bad_values() -> None:
         from_mapping(RetargetConfig, {"ik": {"max_iterations": 0}})
     with pytest.raises(ConfigError, match="release_height_m"):
         from_mapping(RetargetConfig, {"stance": {"lock_height_m": 0.05, "release_height_m": 0.04}})
+    with pytest.raises(ConfigError, match="bad pattern"):
+        from_mapping(RetargetConfig, {"ik": {"joint_posture_costs": {"left_(": 1.0}}})
+    with pytest.raises(ConfigError, match="must be >= 0"):
+        from_mapping(RetargetConfig, {"ik": {"joint_posture_costs": {".*": -1.0}}})
 
 
 def test_stage_writes_outputs_and_quarantines_bad_clips(tmp_path, menagerie_root) -> None:

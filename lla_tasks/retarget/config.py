@@ -14,7 +14,8 @@ Example (every key optional, these are the defaults)::
       menagerie_root: null
       ik: {solver: daqp, damping: 0.001, lm_damping: 0.03, max_iterations: 2,
            first_frame_iterations: 60, tolerance: 0.001, velocity_limit: 9.42477796,
-           posture_cost: 0.05, joint_posture_costs: {".*_shoulder_yaw_joint": 0.5}}
+           posture_cost: 0.05, joint_posture_costs: {".*_shoulder_yaw_joint": 0.5,
+           ".*_wrist_(roll|pitch|yaw)_joint": 0.5}}
       stance: {height_threshold_m: 0.04, speed_threshold_m_s: 0.4, min_duration_s: 0.06,
                max_gap_s: 0.05, blend_s: 0.08, lock_height_m: 0.03, release_height_m: 0.06,
                swing_clearance_m: 0.06, swing_rise_s: 0.08, clearance_scale: 1.0}
@@ -52,7 +53,8 @@ class IKConfig:
     """Joint speed limit (rad/s) per QP step, as GMR (3π)."""
     posture_cost: float = 0.05
     """Cost of the posture task pulling joints towards the nominal pose (per rad)."""
-    joint_posture_costs: dict[str, float] = field(default_factory=dict)
+    joint_posture_costs: dict[str, float] = field(default_factory=lambda: {
+        ".*_shoulder_yaw_joint": 0.5, ".*_wrist_(roll|pitch|yaw)_joint": 0.5})
     """Posture costs of single joints, overriding ``posture_cost``: regular expression
     (``re.fullmatch`` on the hinge joint names) -> cost per rad; the first matching pattern
     wins. A DoF that the position targets cannot see needs its own cost: the shoulder yaw of a
