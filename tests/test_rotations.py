@@ -191,3 +191,16 @@ def test_quat_fix_makes_sequences_sign_continuous() -> None:
     assert np.all(np.sum(fixed[1:] * fixed[:-1], axis=-1) >= 0)
     np.testing.assert_array_equal(fixed[0], flipped[0])
     np.testing.assert_allclose(np.abs(np.sum(fixed * q, axis=-1)), 1.0, atol=1e-12)
+
+
+def test_quat_yaw_is_the_heading_under_pitch_and_roll() -> None:
+    """Heading θ then a pitch and a roll (body frame) keep yaw θ; batched, in (−π, π]."""
+    yaws = np.array([0.0, 0.7, -2.5, np.pi])
+    axes = np.eye(3)
+    heading = rot.quat_from_axis_angle(np.broadcast_to(axes[2], (4, 3)), yaws)
+    pitch, roll = rot.quat_from_axis_angle(axes[1], 0.3), rot.quat_from_axis_angle(axes[0], -0.4)
+    tilt = rot.quat_mul(pitch, roll)
+    got = rot.quat_yaw(rot.quat_mul(heading, np.broadcast_to(tilt, (4, 4))))
+    assert got.shape == (4,)
+    assert np.allclose(np.angle(np.exp(1j * (got - yaws))), 0.0, atol=1e-12)
+    assert np.all((got > -np.pi) & (got <= np.pi))

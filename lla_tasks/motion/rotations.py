@@ -25,6 +25,7 @@ __all__ = [
     "quat_rotate",
     "quat_from_axis_angle",
     "quat_between",
+    "quat_yaw",
     "quat_fix",
     "quat_to_matrix",
     "matrix_to_quat",
@@ -135,6 +136,13 @@ def quat_between(u: np.ndarray, v: np.ndarray) -> np.ndarray:
         q[degenerate] = np.concatenate((np.zeros((len(ud), 1)), perp), axis=-1)
         norm = np.linalg.norm(q, axis=-1)
     return q / norm[..., None]
+
+
+def quat_yaw(q: np.ndarray) -> np.ndarray:
+    """Heading (rad, about world Z) of unit quaternions ``(..., 4)`` → ``(...)``: the yaw of
+    the rotated x axis in ZYX Euler angles, in (−π, π]."""
+    w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
+    return np.arctan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
 
 
 def quat_fix(q: np.ndarray) -> np.ndarray:

@@ -32,6 +32,7 @@ import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
 
 from lla_tasks.errors import LlaError, MissingAssetError  # noqa: E402
+from lla_tasks.motion import rotations  # noqa: E402
 from lla_tasks.motion.skeleton import JOINT_INDEX, JOINT_NAMES, PARENTS  # noqa: E402
 
 __all__ = [
@@ -420,8 +421,7 @@ def human_facing_yaw(frame: np.ndarray) -> float:
 
 def quat_yaw(quat_wxyz: np.ndarray) -> float:
     """Yaw (rad) of a unit quaternion ``(w, x, y, z)``: the heading of its body x axis."""
-    w, x, y, z = (float(v) for v in quat_wxyz)
-    return float(np.arctan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z)))
+    return float(rotations.quat_yaw(np.asarray(quat_wxyz, dtype=float)))
 
 
 def tracking_cameras(root_xy: np.ndarray, yaw0: float, fps: float, subject_height: float,

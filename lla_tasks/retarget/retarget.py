@@ -26,7 +26,13 @@ import numpy as np
 
 from lla_tasks.errors import BadClipError
 from lla_tasks.motion.clip import resample_joints, validate_joints
-from lla_tasks.motion.rotations import matrix_to_quat, quat_fix, quat_from_axis_angle, quat_mul
+from lla_tasks.motion.rotations import (
+    matrix_to_quat,
+    quat_fix,
+    quat_from_axis_angle,
+    quat_mul,
+    quat_yaw,
+)
 from lla_tasks.retarget import ground
 from lla_tasks.retarget.config import RetargetConfig
 from lla_tasks.retarget.features import resample_qpos, robot_features
@@ -157,8 +163,7 @@ def _initial_qpos(ctx: RobotContext, targets: Targets) -> np.ndarray:
     mujoco.mj_kinematics(model, data)
     pel = spec.body_map.index(spec.target("pelvis"))
     p_target, q_target = targets.pos[0, pel], targets.quat[0, pel]
-    w, x, y, z = q_target
-    yaw = np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+    yaw = quat_yaw(q_target)
     root_id, pel_id = model.body(spec.root_body).id, model.body(spec.pelvis_body).id
     offset = data.xpos[root_id] - data.xpos[pel_id]  # root − pelvis at nominal (world)
     c, s = np.cos(yaw), np.sin(yaw)

@@ -12,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 
 from lla_tasks.motion.rotations import quat_conjugate as quat_conj
-from lla_tasks.motion.rotations import quat_mul
+from lla_tasks.motion.rotations import quat_mul, quat_yaw
 
 __all__ = [
     "cross",
@@ -83,8 +83,7 @@ def quat_to_rot6d(q: np.ndarray) -> np.ndarray:
 
 def yaw_quat(q: np.ndarray) -> np.ndarray:
     """The heading (rotation about world Z) part of ``q``: ``(..., 4)`` → ``(..., 4)``."""
-    w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
-    yaw = np.arctan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+    yaw = quat_yaw(q)
     out = np.zeros(q.shape)
     out[..., 0] = np.cos(0.5 * yaw)
     out[..., 3] = np.sin(0.5 * yaw)

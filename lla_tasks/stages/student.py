@@ -118,17 +118,13 @@ def _codebooks(tok: Any) -> Any:
     return torch.stack([vq.codebook.detach().float().cpu() for vq in tok.model.quantizer.codebooks])
 
 
-def _yaw(q: np.ndarray) -> np.ndarray:
-    w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
-    return np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
-
-
 def align_reference(qpos: np.ndarray, start: np.ndarray) -> np.ndarray:
     """``qpos`` ``(T, nq)`` turned about z and shifted in x, y so that its first root pose has
     the heading and ground position of ``start`` ``(nq,)`` (a rigid motion of the clip)."""
+    from lla_tasks.motion.rotations import quat_yaw
     from lla_tasks.sim.quat import quat_from_axis_angle, quat_mul
 
-    d = float(_yaw(start[3:7]) - _yaw(qpos[0, 3:7]))
+    d = float(quat_yaw(start[3:7]) - quat_yaw(qpos[0, 3:7]))
     c, s = np.cos(d), np.sin(d)
     out = qpos.copy()
     xy = qpos[:, :2] - qpos[0, :2]
