@@ -38,7 +38,8 @@ def _state(yaw: float = 0.0, pitch: float = 0.0, offset=(0.0, 0.0, 0.0)) -> Kine
 def _rewards(cfg: RewardConfig, robot: KinematicState, ref: KinematicState,
              failed: bool = False) -> dict[str, float]:
     _, terms = compute_rewards(cfg, robot, ref, 1, np.zeros((1, NJ)), np.zeros((1, NJ)),
-                               np.tile([-1.0, 1.0], (NJ, 1)), np.zeros(1), np.array([failed]), 1.0)
+                               np.tile([-1.0, 1.0], (NJ, 1)), np.zeros(1), np.array([failed]), 1.0,
+                               action_unit=1.0)
     return dict(zip(TERM_NAMES, terms[0], strict=True))
 
 
@@ -84,7 +85,8 @@ def test_only_positive_clips_the_step_total_but_not_the_failure_penalty() -> Non
     """A large action-rate penalty clips the total to 0; a failure still costs its weight."""
     cfg = RewardConfig(action_rate_weight=-100.0)
     total, _ = compute_rewards(cfg, _state(), _state(), 1, np.ones((1, NJ)), np.zeros((1, NJ)),
-                               np.tile([-1.0, 1.0], (NJ, 1)), np.zeros(1), np.array([True]), 1.0)
+                               np.tile([-1.0, 1.0], (NJ, 1)), np.zeros(1), np.array([True]), 1.0,
+                               action_unit=1.0)
     assert total[0] == pytest.approx(cfg.termination_weight)
 
 

@@ -132,7 +132,7 @@ def joint_limit_violation(joint_pos: np.ndarray, soft: np.ndarray) -> np.ndarray
 def compute_rewards(cfg: RewardConfig, robot: KinematicState, ref: KinematicState, anchor: int,
                     action: np.ndarray, last_action: np.ndarray, soft_limits: np.ndarray,
                     bad_contacts: np.ndarray, failed: np.ndarray, dt: float,
-                    action_unit: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
+                    action_unit: float) -> tuple[np.ndarray, np.ndarray]:
     """The total reward and its weighted terms.
 
     Args:
@@ -146,7 +146,8 @@ def compute_rewards(cfg: RewardConfig, robot: KinematicState, ref: KinematicStat
         failed: ``(N,)`` bool, the step ended the episode by failure.
         dt: Control period (s).
         action_unit: Factor on both actions in the action-rate term
-            (:func:`action_rate_unit_scale`).
+            (:func:`action_rate_unit_scale`; 1 = the policy's own units). Required: a caller
+            that forgot it would price joint-target motion 256x too high at 40 Hz.
 
     Returns:
         ``(N,)`` total and ``(N, len(TERM_NAMES))`` weighted terms (each · dt), float64. With
