@@ -143,3 +143,19 @@ def test_default_pd_stiffness_holds_the_standing_pose_open_loop(menagerie_root, 
         assert res.success and res.steps == ref.num_frames - 1 and drift < 0.05
     else:
         assert not res.success and res.steps < ref.num_frames - 1
+
+
+def test_rollout_keeps_records_of_the_first_episodes_asked_for(menagerie_root) -> None:
+    """``record_episodes`` keeps the records of that many randomised episodes of a recorded
+    clip, in episode order, each its own episode (the noise differs), and no more."""
+    from lla_tasks.sim.rollout import PDReplay, rollout_clips
+
+    model = build_sim_model(NO_DR)
+    ref = ReferenceMotion.from_qpos(model, standing_qpos(model, 0.4), 50.0, "stand")
+    res = rollout_clips(model, NO_DR, [ref], PDReplay(), 100.0, episodes=3, randomize=True,
+                        record=["stand"], record_episodes=2)
+    assert [r.episode for r in res] == [0, 1, 2]
+    assert res[0].record is not None and res[1].record is not None and res[2].record is None
+    assert not np.array_equal(res[0].record.qpos[0], res[1].record.qpos[0])
+    default = rollout_clips(model, NO_DR, [ref], PDReplay(), 100.0, episodes=2, record=["stand"])
+    assert default[0].record is not None and default[1].record is None

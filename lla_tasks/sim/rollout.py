@@ -206,7 +206,7 @@ def _run_batch(sim: SimModel, cfg: SimConfig, refs: Sequence[ReferenceMotion],
 def rollout_clips(sim: SimModel, cfg: SimConfig, refs: Sequence[ReferenceMotion],
                   controller: Controller, threshold_mm: float, batch_size: int = 16,
                   episodes: int = 1, randomize: bool = False, seed: int = 0,
-                  record: Sequence[str] = ()) -> list[RolloutResult]:
+                  record: Sequence[str] = (), record_episodes: int = 1) -> list[RolloutResult]:
     """Roll ``controller`` out over every clip (``episodes`` times each), batched in process.
 
     Args:
@@ -218,7 +218,10 @@ def rollout_clips(sim: SimModel, cfg: SimConfig, refs: Sequence[ReferenceMotion]
         episodes: Episodes per clip (differ only with ``randomize``).
         randomize: Domain randomisation + reset noise (seeded per episode).
         seed: Base seed.
-        record: Clip ids whose first episode keeps an :class:`EpisodeRecord`.
+        record: Clip ids whose first ``record_episodes`` episodes keep an
+            :class:`EpisodeRecord`.
+        record_episodes: How many episodes of each recorded clip keep their record (all of
+            them for ``episodes``).
 
     Returns:
         Results in the order clip-major, episode-minor.
@@ -229,7 +232,8 @@ def rollout_clips(sim: SimModel, cfg: SimConfig, refs: Sequence[ReferenceMotion]
     for lo in range(0, len(jobs), batch_size):
         batch = jobs[lo:lo + batch_size]
         out += _run_batch(sim, cfg, [r for r, _ in batch], controller, seed, lo, randomize,
-                          [r.clip_id in record and e == 0 for r, e in batch], threshold_mm,
+                          [r.clip_id in record and e < record_episodes for r, e in batch],
+                          threshold_mm,
                           [e for _, e in batch])
     return out
 

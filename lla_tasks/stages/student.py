@@ -26,7 +26,11 @@ there are none), same clips, deterministic frame-0 starts, same seed:
   the standing start.
 
 The first three run in ``TrackingEnv`` (success = no reference-relative termination and
-MPJPE < threshold). Writes ``<reports_dir>/student.{json,md}``, ``student_curves.{csv,png}``.
+MPJPE < threshold). With ``randomized_episodes`` > 0 the teacher, both students and
+decode-then-track run again, that many episodes per clip under the teacher's domain
+randomisation and reset noise, the same seeds for every row (``randomized`` in the report,
+with the acceptance ratios of the issue: tokens-only success ≥ 0.8× the teacher's and MPJPE
+≤ 1.3×). Writes ``<reports_dir>/student.{json,md}``, ``student_curves.{csv,png}``.
 """
 
 from __future__ import annotations
@@ -163,8 +167,12 @@ def _scored_reason(mpjpe_mm: float, ee_height_m: float, cfg: StudentConfig) -> s
     return "mpjpe" if mpjpe_mm > cfg.mpjpe_threshold_mm else "ok"
 
 
-def _decode_track(sim, sim_cfg, teacher, tok, refs, tokens, cfg: StudentConfig) -> dict:
-    """Tokens → decoded robot reference (aligned to the clip start) → teacher; MPJPE vs clip."""
+def _decode_track(sim, sim_cfg, teacher, tok, refs, tokens, cfg: StudentConfig,
+                  episodes: int = 1, randomize: bool = False) -> dict:
+    """Tokens → decoded robot reference (aligned to the clip start) → teacher; MPJPE vs clip.
+
+    ``episodes`` per clip, with ``randomize`` the same seeds as :func:`_tracking_rows` (the
+    same clip-major job order through ``rollout_clips``)."""
     from lla_tasks.control.student.runtime import tracking_errors
     from lla_tasks.sim.reference import ReferenceMotion, resample_qpos
     from lla_tasks.sim.rollout import PolicyController, RolloutResult, rollout_clips
@@ -177,14 +185,15 @@ def _decode_track(sim, sim_cfg, teacher, tok, refs, tokens, cfg: StudentConfig) 
         decoded.append(ReferenceMotion.from_qpos(sim, align_reference(q, ref.qpos[0]), fps,
                                                  ref.clip_id))
     res = rollout_clips(sim, sim_cfg, decoded, PolicyController(teacher), float("inf"),
-                        seed=cfg.seed, record=[r.clip_id for r in decoded])
+                        episodes=episodes, randomize=randomize, seed=cfg.seed,
+                        record=[r.clip_id for r in decoded], record_episodes=episodes)
     out = []
-    for r, ref in zip(res, refs, strict=True):
+    for r, ref in zip(res, [ref for ref in refs for _ in range(episodes)], strict=True):
         tracked = r.record.body_pos[:, sim.tracked_bodies - 1]  # record excludes the world
         err, ee = tracking_errors(sim, tracked[1:], ref.qpos[1:])
         reason = r.reason if r.reason != "ok" else _scored_reason(err, ee, cfg)
         out.append(RolloutResult(r.clip_id, reason == "ok", reason, r.reasons, ref.num_frames,
-                                 r.steps, err, float("nan"), "decode_track"))
+                                 r.steps, err, float("nan"), "decode_track", r.episode))
     return _row("decode-then-track (tokens -> decoder -> teacher)", out,
                 {"mpjpe_vs_decoded_mm": float(np.mean([r.mpjpe_mm for r in res]))})
 
@@ -254,6 +263,8 @@ def evaluate(cfg: StudentConfig, teacher_path: Path, policy_path: Path, tok: Any
     if n == 0:
         return rows, None
     rnd = _tracking_rows(sim, sim_cfg, teacher, policy, refs, by_clip, cfg, n, randomize=True)
+    rnd["decode_track"] = _decode_track(sim, sim_cfg, teacher, tok, refs, tokens, cfg, n,
+                                        randomize=True)
     return rows, {"episodes_per_clip": n, "table": rnd, "acceptance": _ratios(rnd)}
 
 
