@@ -46,7 +46,6 @@ __all__ = [
     "gl_backend",
     "smooth_track",
     "human_facing_yaw",
-    "quat_yaw",
     "tracking_cameras",
     "render_human_frames",
     "render_robot_frames",
@@ -419,11 +418,6 @@ def human_facing_yaw(frame: np.ndarray) -> float:
     return float(np.arctan2(forward[1], forward[0]))
 
 
-def quat_yaw(quat_wxyz: np.ndarray) -> float:
-    """Yaw (rad) of a unit quaternion ``(w, x, y, z)``: the heading of its body x axis."""
-    return float(rotations.quat_yaw(np.asarray(quat_wxyz, dtype=float)))
-
-
 def tracking_cameras(root_xy: np.ndarray, yaw0: float, fps: float, subject_height: float,
                      distance: float, azimuth: float, elevation: float,
                      smoothing_s: float) -> list[CameraPose]:
@@ -507,8 +501,9 @@ def render_robot_frames(robot: str, qpos: np.ndarray, qpos_fps: float, times: np
         raise ValueError(f"qpos must be (T, {scene.nq}) for {robot}, got {qpos.shape}")
     scene.pose(qpos[0])
     robot_height = float(np.clip(scene.standing_height(), 0.8, 2.2))
-    cams = tracking_cameras(qpos[:, :2], quat_yaw(qpos[0, 3:7]), qpos_fps, robot_height,
-                            distance, azimuth, elevation, smoothing_s)
+    yaw0 = float(rotations.quat_yaw(qpos[0, 3:7]))
+    cams = tracking_cameras(qpos[:, :2], yaw0, qpos_fps, robot_height, distance, azimuth,
+                            elevation, smoothing_s)
     rows = np.clip(np.round(np.asarray(times) * qpos_fps).astype(int), 0, len(qpos) - 1)
     renderer.render(scene.data, cams[0])  # primer: see OffscreenRenderer.render
     frames = []

@@ -167,15 +167,10 @@ def _scored_reason(mpjpe_mm: float, ee_height_m: float, cfg: StudentConfig) -> s
     return "mpjpe" if mpjpe_mm > cfg.mpjpe_threshold_mm else "ok"
 
 
-def _decode_track(sim, sim_cfg, teacher, tok, refs, tokens, cfg: StudentConfig,
-                  episodes: int = 1, randomize: bool = False) -> dict:
-    """Tokens → decoded robot reference (aligned to the clip start) → teacher; MPJPE vs clip.
-
-    ``episodes`` per clip, with ``randomize`` the same seeds as :func:`_tracking_rows` (the
-    same clip-major job order through ``rollout_clips``)."""
-    from lla_tasks.control.student.runtime import tracking_errors
+def _decoded_references(sim, tok, refs, tokens) -> list:
+    """Each clip's robot tokens → tokenizer robot decoder → reference at the control rate,
+    aligned to the clip's first root pose (one per clip, named by its clip id)."""
     from lla_tasks.sim.reference import ReferenceMotion, resample_qpos
-    from lla_tasks.sim.rollout import PolicyController, RolloutResult, rollout_clips
     from lla_tasks.tokenizer.decode import tokens_to_robot
 
     fps = 1.0 / sim.control_dt
@@ -184,6 +179,19 @@ def _decode_track(sim, sim_cfg, teacher, tok, refs, tokens, cfg: StudentConfig,
         q = resample_qpos(tokens_to_robot(tok, ids, model=sim.model).qpos, 20.0, fps)
         decoded.append(ReferenceMotion.from_qpos(sim, align_reference(q, ref.qpos[0]), fps,
                                                  ref.clip_id))
+    return decoded
+
+
+def _decode_track(sim, sim_cfg, teacher, decoded, refs, cfg: StudentConfig,
+                  episodes: int = 1, randomize: bool = False) -> dict:
+    """The teacher tracking the decoded references (:func:`_decoded_references`); MPJPE and
+    the end-effector check against the clips ``refs``.
+
+    ``episodes`` per clip, with ``randomize`` the same seeds as :func:`_tracking_rows` (the
+    same clip-major job order through ``rollout_clips``)."""
+    from lla_tasks.control.student.runtime import tracking_errors
+    from lla_tasks.sim.rollout import PolicyController, RolloutResult, rollout_clips
+
     res = rollout_clips(sim, sim_cfg, decoded, PolicyController(teacher), float("inf"),
                         episodes=episodes, randomize=randomize, seed=cfg.seed,
                         record=[r.clip_id for r in decoded], record_episodes=episodes)
@@ -256,14 +264,15 @@ def evaluate(cfg: StudentConfig, teacher_path: Path, policy_path: Path, tok: Any
     tokens = _tokens(cfg, clip_ids)
     by_clip = dict(zip(clip_ids, tokens.robot, strict=True))
     rows = _tracking_rows(sim, sim_cfg, teacher, policy, refs, by_clip, cfg)
-    rows["decode_track"] = _decode_track(sim, sim_cfg, teacher, tok, refs, tokens, cfg)
+    decoded = _decoded_references(sim, tok, refs, tokens)
+    rows["decode_track"] = _decode_track(sim, sim_cfg, teacher, decoded, refs, cfg)
     log_dir.mkdir(parents=True, exist_ok=True)
     rows["student_runtime"] = _runtime(sim, policy, refs, tokens, cfg, log_dir)
     n = cfg.randomized_episodes
     if n == 0:
         return rows, None
     rnd = _tracking_rows(sim, sim_cfg, teacher, policy, refs, by_clip, cfg, n, randomize=True)
-    rnd["decode_track"] = _decode_track(sim, sim_cfg, teacher, tok, refs, tokens, cfg, n,
+    rnd["decode_track"] = _decode_track(sim, sim_cfg, teacher, decoded, refs, cfg, n,
                                         randomize=True)
     return rows, {"episodes_per_clip": n, "table": rnd, "acceptance": _ratios(rnd)}
 
